@@ -1,0 +1,349 @@
+"""
+The assembled second-order system: one set of matrices for every solver.
+
+Equations (time convention exp(+i omega t) for the frequency domain)::
+
+    M x'' + C x' + (K + i K_loss) x = B u + B_acc u''
+    y = Cx x + D u
+
+``x`` holds the structural modal coordinates, the acoustic modal pressures and the
+states of any control (secondary cavities), in that order; ``u`` the inputs (road
+height and hub displacement [m], or a point force [N]); ``y`` the spindle wrench
+(fx, fy, fz [N], mx, my, mz [N m]) that the tire applies to the hub, about the spindle
+point, in the wheel frame (REP 103: x forward, y left along the spin axis, z up).
+
+``K_loss`` is the hysteretic (loss-factor) part, exact in the frequency domain;
+:meth:`AssembledSystem.viscous_equivalent` maps it to modal viscous damping for the
+time domain. ``B_acc`` carries inertial loads of input accelerations (hub motion, the
+moving contact patch). ``D`` is the static (residual-flexibility) correction of the
+truncated modes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tirecav_core.errors import TirecavError
+
+WRENCH = ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
+
+
+@dataclass(frozen=True)
+class AssembledSystem:
+    """
+    Second-order modal system ``M x'' + C x' + (K + i K_loss) x = B u + B_acc u''``.
+
+    Attributes
+    ----------
+    M, C, K, K_loss : ndarray, shape (n, n)
+        Mass, viscous damping, stiffness and hysteretic stiffness (SI units of the
+        states: structural coordinates are mass-normalised [kg^0.5 m], acoustic states
+        are modal pressures [Pa]). M need not be symmetric (fluid-structure coupling).
+    B, B_acc : ndarray, shape (n, n_in)
+        Generalised force per unit input and per unit input acceleration.
+    Cx : ndarray, shape (n_out, n)
+        Output per unit state.
+    D : ndarray, shape (n_out, n_in)
+        Static feed-through (residual flexibility of the truncated modes).
+    state_labels : tuple of str
+        One label per state, e.g. ``s:cos:m1:n1:b0``, ``a:q0:p1:l0:cos``.
+    input_names, output_names : tuple of str
+        Names of the columns of B and of the rows of Cx.
+    extra : tuple of (P, Q, g)
+        Frequency-dependent low-rank terms of the dynamic stiffness, exact in the
+        frequency domain only: ``Z(omega) += g(omega) P @ Q`` with P (n, r), Q (r, n)
+        (e.g. the sqrt(omega) resistance of a perforate screen). The time domain uses
+        the constant part carried in C and K.
+
+    """
+
+    M: NDArray
+    C: NDArray
+    K: NDArray
+    K_loss: NDArray
+    B: NDArray
+    B_acc: NDArray
+    Cx: NDArray
+    D: NDArray
+    state_labels: Tuple[str, ...]
+    input_names: Tuple[str, ...]
+    output_names: Tuple[str, ...] = WRENCH
+    extra: Tuple[Tuple[NDArray, NDArray, Callable[[float], complex]], ...] = ()
+
+    def __post_init__(self) -> None:
+        n = self.M.shape[0]
+        n_in = self.B.shape[1]
+        n_out = self.Cx.shape[0]
+        shapes = {'M': (n, n), 'C': (n, n), 'K': (n, n), 'K_loss': (n, n),
+                  'B': (n, n_in), 'B_acc': (n, n_in), 'Cx': (n_out, n), 'D': (n_out, n_in)}
+        for name, shape in shapes.items():
+            actual = np.shape(getattr(self, name))
+            if actual != shape:
+                raise TirecavError(f'AssembledSystem.{name}: expected shape {shape}, '
+                                   f'got {actual}')
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise TirecavError(f'AssembledSystem.{name}: non-finite entries')
+        if len(self.state_labels) != n:
+            raise TirecavError(f'AssembledSystem.state_labels: expected {n} labels, '
+                               f'got {len(self.state_labels)}')
+        if len(self.input_names) != n_in or len(self.output_names) != n_out:
+            raise TirecavError('AssembledSystem: input/output names do not match B/Cx')
+
+    @property
+    def n_states(self) -> int:
+        """Return the number of second-order coordinates."""
+        return self.M.shape[0]
+
+    def frf(self, freq_hz: NDArray, inputs: Optional[Sequence[str]] = None,
+            outputs: Optional[Sequence[str]] = None, method: str = 'eig') -> NDArray:
+        """
+        Frequency response ``y / u`` at the given frequencies.
+
+        Parameters
+        ----------
+        freq_hz : array_like, shape (n_f,)
+            Frequencies [Hz].
+        inputs, outputs : sequence of str, optional
+            Subsets of :attr:`input_names` / :attr:`output_names` (default all).
+        method : str
+            ``eig`` (default): one eigen-decomposition of the first-order form, then a
+            diagonal solve per frequency, with the frequency-dependent terms
+            :attr:`extra` added by the Woodbury identity. ``direct``: a dense solve of
+            the dynamic stiffness at every frequency (the reference).
+
+        Returns
+        -------
+        ndarray, complex, shape (n_f, n_out, n_in)
+            Output per unit input (e.g. N per m of road height).
+
+        """
+        freq_hz = np.atleast_1d(np.asarray(freq_hz, dtype=float))
+        i_in = self._index(self.input_names, inputs)
+        i_out = self._index(self.output_names, outputs)
+        B, Bacc = self.B[:, i_in], self.B_acc[:, i_in]
+        Cx, D = self.Cx[i_out], self.D[np.ix_(i_out, i_in)]
+        omega = 2.0 * np.pi * freq_hz
+        if method == 'direct':
+            Kc = self.K + 1j * self.K_loss
+            out = np.empty((freq_hz.size, len(i_out), len(i_in)), dtype=complex)
+            for k, w in enumerate(omega):
+                Z = Kc + 1j * w * self.C - w * w * self.M
+                for P, Q, g in self.extra:
+                    Z = Z + g(w) * (P @ Q)
+                out[k] = Cx @ np.linalg.solve(Z, B - w * w * Bacc) + D
+            return out
+        if method != 'eig':
+            raise TirecavError(f"frf: method must be 'eig' or 'direct', got {method!r}")
+        receptance = self._receptance_operator()
+        out = np.empty((freq_hz.size, len(i_out), len(i_in)), dtype=complex)
+        for k, w in enumerate(omega):
+            rhs = B - w * w * Bacc
+            x = receptance(w, rhs)
+            for P, Q, g in self.extra:
+                gw = g(w)
+                if gw == 0:
+                    continue
+                HP = receptance(w, P)
+                small = np.eye(P.shape[1]) / gw + Q @ HP
+                x = x - HP @ np.linalg.solve(small, Q @ x)
+            out[k] = Cx @ x + D
+        return out
+
+    def _receptance_operator(self):
+        """Return ``f(omega, F) = (K + i K_loss + i omega C - omega^2 M)^-1 F``."""
+        n = self.n_states
+        Minv = np.linalg.inv(self.M)
+        Kc = self.K + 1j * self.K_loss
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kc, -Minv @ self.C]])
+        lam, V = np.linalg.eig(A)
+        Vinv = np.linalg.inv(V)
+        V_top = V[:n]
+        W = Vinv[:, n:] @ Minv
+
+        def apply(w: float, F: NDArray) -> NDArray:
+            return V_top @ ((W @ F) / (1j * w - lam)[:, None])
+        return apply
+
+    def response(self, freq_hz: NDArray, u: NDArray) -> NDArray:
+        """
+        State amplitudes for input amplitudes ``u`` at each frequency.
+
+        Returns
+        -------
+        ndarray, complex, shape (n_f, n)
+            Modal amplitudes per unit of the given input combination.
+
+        """
+        freq_hz = np.atleast_1d(np.asarray(freq_hz, dtype=float))
+        u = np.asarray(u, dtype=complex).reshape(-1)
+        Kc = self.K + 1j * self.K_loss
+        out = np.empty((freq_hz.size, self.n_states), dtype=complex)
+        for k, f in enumerate(freq_hz):
+            w = 2.0 * np.pi * f
+            Z = Kc + 1j * w * self.C - w * w * self.M
+            out[k] = np.linalg.solve(Z, (self.B - w * w * self.B_acc) @ u)
+        return out
+
+    def viscous_equivalent(self) -> 'AssembledSystem':
+        """
+        Return the system with the hysteretic part replaced by modal viscous damping.
+
+        Each coordinate i with loss ``K_loss[i, i] = eta_i K[i, i]`` gets the viscous
+        coefficient ``c_i = K_loss[i, i] / omega_i`` with ``omega_i^2 = K[i, i] /
+        M[i, i]``: equal dissipation at the coordinate's own resonance (the loss factor
+        eta becomes the damping ratio eta / 2). Off resonance the viscous form damps in
+        proportion to omega / omega_i; the peak heights agree to O(eta^2). Off-diagonal
+        K_loss terms (none in the assembled tire) are rejected.
+        """
+        off = self.K_loss - np.diag(np.diag(self.K_loss))
+        if np.any(off != 0.0):
+            raise TirecavError('viscous_equivalent: K_loss must be diagonal')
+        kl = np.diag(self.K_loss)
+        k = np.diag(self.K)
+        m = np.diag(self.M)
+        c = np.zeros_like(kl)
+        mask = kl != 0.0
+        if np.any(mask & ((k <= 0.0) | (m <= 0.0))):
+            raise TirecavError('viscous_equivalent: lossy coordinate without a positive '
+                               'stiffness and mass')
+        c[mask] = kl[mask] / np.sqrt(k[mask] / m[mask])
+        return replace(self, C=self.C + np.diag(c), K_loss=np.zeros_like(self.K_loss),
+                       extra=())
+
+    def select_inputs(self, names: Sequence[str]) -> 'AssembledSystem':
+        """Return the system restricted to the named inputs."""
+        i = self._index(self.input_names, names)
+        return replace(self, B=self.B[:, i], B_acc=self.B_acc[:, i], D=self.D[:, i],
+                       input_names=tuple(self.input_names[j] for j in i))
+
+    @staticmethod
+    def _index(names: Sequence[str], wanted: Optional[Sequence[str]]) -> List[int]:
+        if wanted is None:
+            return list(range(len(names)))
+        index = []
+        for w in wanted:
+            if w not in names:
+                raise TirecavError(f'unknown channel {w!r}: expected one of {list(names)}')
+            index.append(list(names).index(w))
+        return index
+
+
+@dataclass
+class Builder:
+    """
+    Collect the contributions of the physical effects into one AssembledSystem.
+
+    Each effect adds its own coordinates (:meth:`add_block`) and its couplings to the
+    coordinates of others (:meth:`couple`); inputs and outputs are added by name. The
+    order of blocks is the order of the states.
+    """
+
+    input_names: Tuple[str, ...]
+    output_names: Tuple[str, ...] = WRENCH
+    _blocks: Dict[str, slice] = field(default_factory=dict)
+    _labels: List[str] = field(default_factory=list)
+    _diag: List[Tuple[NDArray, NDArray, NDArray, NDArray]] = field(default_factory=list)
+    _terms: List[Tuple[str, str, str, NDArray]] = field(default_factory=list)
+    _inputs: List[Tuple[str, str, NDArray, NDArray]] = field(default_factory=list)
+    _outputs: List[Tuple[str, NDArray]] = field(default_factory=list)
+    _feedthrough: List[NDArray] = field(default_factory=list)
+    _extra: List[Tuple[str, NDArray, str, NDArray, Callable[[float], complex]]] = field(
+        default_factory=list)
+
+    def add_block(self, name: str, labels: Sequence[str], M: NDArray, K: NDArray,
+                  C: Optional[NDArray] = None, K_loss: Optional[NDArray] = None) -> slice:
+        """Add coordinates with their own mass, stiffness and damping; return their slice."""
+        if name in self._blocks:
+            raise TirecavError(f'block {name!r} added twice')
+        n = len(labels)
+        start = len(self._labels)
+        zeros = np.zeros((n, n))
+        mats = [np.asarray(a, dtype=float).reshape(n, n) if a is not None else zeros
+                for a in (M, C, K, K_loss)]
+        self._blocks[name] = slice(start, start + n)
+        self._labels.extend(labels)
+        self._diag.append(tuple(mats))
+        return self._blocks[name]
+
+    def block(self, name: str) -> slice:
+        """Return the slice of the states of a block."""
+        return self._blocks[name]
+
+    def has_block(self, name: str) -> bool:
+        """Return whether a block of that name was added."""
+        return name in self._blocks
+
+    def couple(self, matrix: str, rows: str, cols: str, values: NDArray) -> None:
+        """Add ``values`` to ``matrix`` ('M', 'C' or 'K') at (block rows, block cols)."""
+        if matrix not in ('M', 'C', 'K'):
+            raise TirecavError(f'couple: matrix must be M, C or K, got {matrix!r}')
+        self._terms.append((matrix, rows, cols, np.asarray(values, dtype=float)))
+
+    def add_input(self, block: str, input_name: str, force: Optional[NDArray] = None,
+                  acceleration: Optional[NDArray] = None) -> None:
+        """Add generalised forces per unit input (``force``) and per unit input accel."""
+        n = self._blocks[block].stop - self._blocks[block].start
+        z = np.zeros(n)
+        self._inputs.append((block, input_name,
+                             z if force is None else np.asarray(force, float).reshape(n),
+                             z if acceleration is None
+                             else np.asarray(acceleration, float).reshape(n)))
+
+    def add_output(self, block: str, matrix: NDArray) -> None:
+        """Add ``matrix`` (n_out, block size) to the output matrix Cx."""
+        self._outputs.append((block, np.asarray(matrix, dtype=float)))
+
+    def add_feedthrough(self, matrix: NDArray) -> None:
+        """Add ``matrix`` (n_out, n_in) to D."""
+        self._feedthrough.append(np.asarray(matrix, dtype=float))
+
+    def add_frequency_term(self, rows: str, P: NDArray, cols: str, Q: NDArray,
+                           g: Callable[[float], complex]) -> None:
+        """
+        Add a frequency-dependent low-rank term ``g(omega) P Q`` to the dynamic stiffness.
+
+        ``P`` has shape (size of block ``rows``, r) and ``Q`` shape (r, size of block
+        ``cols``). Exact in :meth:`AssembledSystem.frf`; the time domain uses only the
+        constant matrices, so put the value at a reference frequency into C or K and let
+        ``g`` carry the difference.
+        """
+        self._extra.append((rows, np.asarray(P, float), cols, np.asarray(Q, float), g))
+
+    def build(self) -> AssembledSystem:
+        """Return the assembled system."""
+        n = len(self._labels)
+        n_in, n_out = len(self.input_names), len(self.output_names)
+        mats = {k: np.zeros((n, n)) for k in ('M', 'C', 'K', 'K_loss')}
+        for (name, sl), (M, C, K, KL) in zip(self._blocks.items(), self._diag):
+            for key, value in zip(('M', 'C', 'K', 'K_loss'), (M, C, K, KL)):
+                mats[key][sl, sl] += value
+        for matrix, rows, cols, values in self._terms:
+            mats[matrix][self._blocks[rows], self._blocks[cols]] += values
+        B = np.zeros((n, n_in))
+        B_acc = np.zeros((n, n_in))
+        for block, name, force, acc in self._inputs:
+            j = self.input_names.index(name)
+            B[self._blocks[block], j] += force
+            B_acc[self._blocks[block], j] += acc
+        Cx = np.zeros((n_out, n))
+        for block, matrix in self._outputs:
+            Cx[:, self._blocks[block]] += matrix
+        D = np.zeros((n_out, n_in))
+        for matrix in self._feedthrough:
+            D += matrix
+        extra = []
+        for rows, P, cols, Q, g in self._extra:
+            P_full = np.zeros((n, P.shape[1]))
+            Q_full = np.zeros((Q.shape[0], n))
+            P_full[self._blocks[rows]] = P
+            Q_full[:, self._blocks[cols]] = Q
+            extra.append((P_full, Q_full, g))
+        return AssembledSystem(M=mats['M'], C=mats['C'], K=mats['K'], K_loss=mats['K_loss'],
+                               B=B, B_acc=B_acc, Cx=Cx, D=D,
+                               state_labels=tuple(self._labels),
+                               input_names=tuple(self.input_names),
+                               output_names=tuple(self.output_names), extra=tuple(extra))

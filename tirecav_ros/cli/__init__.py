@@ -1,0 +1,51 @@
+"""
+The ``tirecav`` command line: modes, FRFs, design studies, roads, bag replay, reports.
+
+Each subcommand lives in a module ``cmd_<name>.py`` of this package that defines
+``register(subparsers)``; the parser is assembled from those modules. Every command takes
+``--config FILE`` (a ROS 2 parameters file) and any number of ``-p NAME:=VALUE``
+overrides, as ``ros2 run ... --ros-args -p`` does. Bad input prints one line naming what
+was wrong and exits with status 2.
+"""
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from typing import Optional, Sequence
+
+from tirecav_core.errors import TirecavError
+
+EXIT_USAGE = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Assemble the parser from the ``cmd_*`` modules of this package."""
+    parser = argparse.ArgumentParser(
+        prog='tirecav',
+        description='Coupled tire / air-cavity model: spindle loads from road excitation.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    sub.required = True
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
+        if info.name.startswith('cmd_'):
+            module = importlib.import_module(f'{__name__}.{info.name}')
+            module.register(sub)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        status = args.func(args)
+    except TirecavError as exc:
+        print(f'tirecav {args.command}: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:
+        return 0
+    return int(status or 0)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,70 @@
+"""Helpers shared by the ``tirecav`` subcommands: configuration, output files."""
+
+import argparse
+import csv
+import json
+import os
+from typing import Any, Dict, Sequence
+
+import numpy as np
+
+from tirecav_core.errors import InputError
+from tirecav_core.parameters import ModelConfig
+
+
+def add_config_args(parser: argparse.ArgumentParser) -> None:
+    """Add ``--config FILE`` and repeated ``-p NAME:=VALUE`` to a subcommand."""
+    parser.add_argument('--config', metavar='FILE',
+                        help='ROS 2 parameters file (section spindle_loads or /**)')
+    parser.add_argument('-p', '--param', dest='params', action='append', default=[],
+                        metavar='NAME:=VALUE', help='override one parameter (repeatable)')
+
+
+def load_config(args: argparse.Namespace) -> ModelConfig:
+    """Build the validated configuration from ``--config`` and ``-p`` arguments."""
+    return ModelConfig.from_yaml(args.config, args.params)
+
+
+def ensure_parent(path: str) -> None:
+    """Create the directory that will hold ``path``."""
+    parent = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(parent, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f'cannot create directory {parent}: {exc.strerror}') from None
+
+
+def complex_pairs(values: np.ndarray) -> list:
+    """Convert a complex array to a list of ``[re, im]`` pairs (JSON form)."""
+    values = np.asarray(values, dtype=complex)
+    return [[float(v.real), float(v.imag)] for v in values]
+
+
+def write_json(data: Any, path: str = '-') -> None:
+    """Write JSON to ``path`` or to standard output for ``-``."""
+    text = json.dumps(data, indent=1)
+    if path == '-':
+        print(text)
+        return
+    ensure_parent(path)
+    with open(path, 'w', encoding='utf-8') as f:
+        f.write(text + '\n')
+
+
+def write_csv(path: str, columns: Dict[str, Sequence]) -> None:
+    """Write equal-length columns to a CSV file with a header row."""
+    ensure_parent(path)
+    names = list(columns)
+    with open(path, 'w', newline='', encoding='utf-8') as f:
+        writer = csv.writer(f)
+        writer.writerow(names)
+        for row in zip(*(columns[n] for n in names)):
+            writer.writerow([f'{v:.10g}' if isinstance(v, float) else v for v in row])
+
+
+def pyplot():
+    """Import matplotlib's pyplot with a file-only backend."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
