@@ -138,35 +138,51 @@ class AssembledSystem:
             return out
         if method != 'eig':
             raise TirecavError(f"frf: method must be 'eig' or 'direct', got {method!r}")
-        receptance = self._receptance_operator()
+        lam, V_top, W = self._eig()
+        den = 1.0 / (1j * omega[:, None] - lam[None, :])              # (n_f, 2n)
+        WB, WBacc = W @ B, W @ Bacc
+        if not self.extra:
+            CV = Cx @ V_top                                             # (n_out, 2n)
+            shape = (freq_hz.size, len(i_out), len(i_in))
+            R = (CV.T[:, :, None] * WB[:, None, :]).reshape(lam.size, -1)
+            Racc = (CV.T[:, :, None] * WBacc[:, None, :]).reshape(lam.size, -1)
+            out = (den @ R).reshape(shape)
+            if np.any(Bacc):
+                out -= ((omega ** 2)[:, None] * (den @ Racc)).reshape(shape)
+            return out + D[None]
         out = np.empty((freq_hz.size, len(i_out), len(i_in)), dtype=complex)
+        WP = [W @ P for P, _, _ in self.extra]
         for k, w in enumerate(omega):
-            rhs = B - w * w * Bacc
-            x = receptance(w, rhs)
-            for P, Q, g in self.extra:
+            x = V_top @ (den[k][:, None] * (WB - w * w * WBacc))
+            for (P, Q, g), wp in zip(self.extra, WP):
                 gw = g(w)
                 if gw == 0:
                     continue
-                HP = receptance(w, P)
+                HP = V_top @ (den[k][:, None] * wp)
                 small = np.eye(P.shape[1]) / gw + Q @ HP
                 x = x - HP @ np.linalg.solve(small, Q @ x)
             out[k] = Cx @ x + D
         return out
 
-    def _receptance_operator(self):
-        """Return ``f(omega, F) = (K + i K_loss + i omega C - omega^2 M)^-1 F``."""
+    def _eig(self):
+        """
+        Return (lam, V_top, W) of the first-order form, cached.
+
+        The receptance is ``(K + i K_loss + i w C - w^2 M)^-1 F = V_top diag(1/(i w -
+        lam)) W F``.
+        """
+        cached = self.__dict__.get('_eig_cache')
+        if cached is not None:
+            return cached
         n = self.n_states
         Minv = np.linalg.inv(self.M)
         Kc = self.K + 1j * self.K_loss
         A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kc, -Minv @ self.C]])
         lam, V = np.linalg.eig(A)
         Vinv = np.linalg.inv(V)
-        V_top = V[:n]
-        W = Vinv[:, n:] @ Minv
-
-        def apply(w: float, F: NDArray) -> NDArray:
-            return V_top @ ((W @ F) / (1j * w - lam)[:, None])
-        return apply
+        result = (lam, V[:n], Vinv[:, n:] @ Minv)
+        object.__setattr__(self, '_eig_cache', result)
+        return result
 
     def response(self, freq_hz: NDArray, u: NDArray) -> NDArray:
         """

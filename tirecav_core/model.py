@@ -1,0 +1,186 @@
+"""
+Build the coupled tire model: every contribution assembled into one AssembledSystem.
+
+``build_model(config, case, wheel_angle_rad)`` is the single entry point used by the
+command line, the state-space and the node:
+
+- case ``free``: the undeformed tire driven by a radial point force (seed 2.1); inputs
+  ``force`` [N] and ``hub`` (hub vertical displacement [m]);
+- case ``deformed``: the tire on the road with the contact patch held at the static
+  depth h_bar (seed 2.2, model-notes item 4); inputs ``road`` (road height under the
+  patch [m]) and ``hub`` [m]; the patch feels eps = road - hub.
+
+Contributions: shell modes with structural loss factor (``structure.py``), the static
+correction as D, the hub inertia, the contact patch (``contact.py``), the air cavity and
+its coupling (``cavity.py``, ``coupling.py``), the rim pressure path, and the cavity
+controls (``secondary.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tirecav_core.assembly import AssembledSystem, Builder
+from tirecav_core.errors import ParameterError
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.structure import Structure
+
+CASES = ('free', 'deformed')
+#: Residual pseudo-modes of acceleration inputs sit this far above the retained band.
+RESIDUAL_MODE_FACTOR = 4.0
+
+
+@dataclass(frozen=True)
+class TireModel:
+    """
+    An assembled tire model and what it was built from.
+
+    Attributes
+    ----------
+    config : ModelConfig
+        Configuration.
+    case : str
+        ``free`` or ``deformed``.
+    wheel_angle_rad : float
+        Wheel angle phi the rotating parts (tubes) were placed at [rad].
+    system : AssembledSystem
+        The coupled system (inputs: ``force``/``road`` and ``hub``).
+    structure : Structure
+        The structural block (modes, static basis, patch constraints).
+    cavity : object or None
+        ``CavityModes`` when the cavity is coupled.
+    contact : object or None
+        ``StaticContact`` for the deformed case.
+    preload : ndarray, shape (6,)
+        Static wrench on the hub from the static contact (zero for the free tire).
+
+    """
+
+    config: ModelConfig
+    case: str
+    wheel_angle_rad: float
+    system: AssembledSystem
+    structure: Structure
+    cavity: Optional[object]
+    contact: Optional[object]
+    preload: NDArray
+
+    @property
+    def static_depth(self) -> float:
+        """Return h_bar [m]."""
+        return self.config.contact.static_depth
+
+
+def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
+                wheel_angle_rad: float = 0.0) -> TireModel:
+    """
+    Assemble the coupled model.
+
+    Parameters
+    ----------
+    config : ModelConfig, optional
+        Configuration (default: the embedded 195/65 R15 tire).
+    case : str
+        ``free`` or ``deformed``.
+    wheel_angle_rad : float
+        Wheel angle [rad] for rotating contributions (secondary cavities).
+
+    Returns
+    -------
+    TireModel
+
+    """
+    config = config or ModelConfig.default()
+    if case not in CASES:
+        raise ParameterError('case', f'expected one of {CASES}, got {case!r}')
+    if not np.isfinite(wheel_angle_rad):
+        raise ParameterError('wheel_angle_rad', f'expected a finite angle, got '
+                             f'{wheel_angle_rad!r}')
+    tire = config.tire
+    contact = None
+    points = None
+    if case == 'deformed':
+        from tirecav_core.contact import contact_points
+        points = contact_points(tire, config.contact, config.model.contact_points)
+    structure = Structure(tire, config.model, points)
+    drive = 'force' if case == 'free' else 'road'
+    builder = Builder(input_names=(drive, 'hub'))
+
+    # Structural block: mass-normalised dynamic coordinates, loss factor E(1 + i eta).
+    n_s = structure.n_dynamic
+    w2 = structure.omega ** 2
+    builder.add_block('structure', structure.labels, M=np.eye(n_s), K=np.diag(w2),
+                      K_loss=np.diag(tire.loss_factor * w2))
+    builder.add_output('structure', structure.dynamic_output())
+
+    gamma_z = structure.rigid_participation()[2]
+    acc_loads = {'hub': -gamma_z}            # generalised force per unit hub acceleration
+    if case == 'free':
+        f = structure.point_force(config.excitation.axial_fraction * tire.width,
+                                  np.deg2rad(config.excitation.angle_deg))
+        builder.add_input('structure', drive, force=structure.dynamic_load(f))
+        d_col = structure.residual_output(f)
+        builder.add_feedthrough(np.column_stack([d_col, np.zeros(6)]))
+        preload = np.zeros(6)
+    else:
+        from tirecav_core.contact import StaticContact
+        contact = StaticContact.solve(structure, config.contact)
+        s_c = contact.unit_field                 # static-basis field per unit eps [m]
+        # eps = road - hub: the constraint field moves with eps; its inertia loads the
+        # held shell, its bead reaction is static feed-through.
+        d_col = structure.output_basis @ s_c
+        builder.add_feedthrough(np.column_stack([d_col, -d_col]))
+        acc_eps = -s_c                            # -M s_c per unit eps'' (M = I)
+        builder.add_input('structure', drive,
+                          acceleration=structure.dynamic_load(acc_eps))
+        builder.add_input('structure', 'hub',
+                          acceleration=-structure.dynamic_load(acc_eps))
+        acc_loads['road'] = acc_eps
+        acc_loads['hub'] = acc_loads['hub'] - acc_eps
+        preload = contact.preload
+    builder.add_input('structure', 'hub', acceleration=structure.dynamic_load(-gamma_z))
+
+    cavity = None
+    if config.cavity.enabled:
+        from tirecav_core.coupling import add_cavity
+        cavity = add_cavity(builder, structure, config, case,
+                            contact.unit_field if contact is not None else None)
+
+    if config.secondary_cavities.enabled and cavity is not None:
+        from tirecav_core.secondary import add_secondary_cavities
+        add_secondary_cavities(builder, cavity, config, wheel_angle_rad)
+
+    _add_residual_modes(builder, structure, acc_loads, tire.loss_factor)
+    system = builder.build()
+    return TireModel(config=config, case=case, wheel_angle_rad=float(wheel_angle_rad),
+                     system=system, structure=structure, cavity=cavity, contact=contact,
+                     preload=preload)
+
+
+def _add_residual_modes(builder: Builder, structure: Structure, acc_loads: dict,
+                        loss_factor: float) -> None:
+    """
+    Add one residual pseudo-mode per acceleration input.
+
+    The static correction of an acceleration load ``f u''`` is ``-omega^2 R u`` with
+    ``R = residual_output(f)``: a mass-like feed-through. It is carried by a stiff
+    single-degree-of-freedom coordinate ``q'' + w_r^2 q = u''`` with output ``R w_r^2 q``,
+    which equals ``-omega^2 R u`` to a relative error (omega / w_r)^2 below w_r.
+    """
+    w_r = 2.0 * np.pi * RESIDUAL_MODE_FACTOR * structure.model.structure_fmax_hz
+    for name in builder.input_names:
+        f = acc_loads.get(name)
+        if f is None:
+            continue
+        R = structure.residual_output(f)
+        if not np.any(np.abs(R) > 0.0):
+            continue
+        block = f'residual:{name}'
+        builder.add_block(block, [f'r:{name}'], M=np.eye(1), K=np.eye(1) * w_r ** 2,
+                          K_loss=np.eye(1) * loss_factor * w_r ** 2)
+        builder.add_input(block, name, acceleration=np.ones(1))
+        builder.add_output(block, (R * w_r ** 2)[:, None])

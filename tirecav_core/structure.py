@@ -1,0 +1,210 @@
+"""
+The structural block: retained shell modes, static correction, patch constraints.
+
+Two sets of Donnell-Mushtari modes are used (``shell.py``):
+
+- the *retained* modes (``model.*`` truncation), which carry the dynamics;
+- a large *static basis* containing the retained modes, every n = 0 and n = 1 mode up to
+  ``model.residual_axial_order`` (the only modes with a net bead reaction) and, when the
+  patch is held, all (m, n) up to ``STATIC_AXIAL`` x ``STATIC_CIRC`` so that the point
+  flexibility of the patch converges.
+
+For a load vector f (generalised forces on the static basis) the static response of the
+whole basis is ``K^-1 f``; with the patch held (radial displacement prescribed at
+collocation points, ``G s = d``) it is the constrained solution
+``s = K^-1 (f + G^T lam)``, ``lam = (G K^-1 G^T)^-1 (d - G K^-1 f)``. The dynamic
+coordinates are the retained modes (free tire) or the fixed-interface modes of the
+retained set with the patch held (deformed tire: Craig-Bampton, model-notes item 4). The
+static (residual-flexibility) correction of a load is the static output of the static
+basis minus the static output of the dynamic coordinates, so that at omega -> 0 the
+output equals the static answer of the large basis (mode-acceleration method; Craig and
+Kurdila, *Fundamentals of Structural Dynamics*, 2006, sec. 14.6).
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Tuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import linalg
+
+from tirecav_core.errors import TirecavError
+from tirecav_core.parameters import ModelParameters, TireParameters
+from tirecav_core.shell import dm_modes, ShellModes
+from tirecav_core.spindle import bead_wrench
+
+STATIC_AXIAL = 60
+STATIC_CIRC = 120
+
+
+class Structure:
+    """
+    Retained shell modes plus the static basis, optionally with the patch held.
+
+    Parameters
+    ----------
+    tire : TireParameters
+        The shell.
+    model : ModelParameters
+        Truncation.
+    points : tuple of ndarray, optional
+        (x [m], theta [rad]) of the collocation points whose radial displacement is
+        prescribed (the contact patch); None for the free tire.
+
+    """
+
+    def __init__(self, tire: TireParameters, model: ModelParameters,
+                 points: Optional[Tuple[NDArray, NDArray]] = None) -> None:
+        self.tire = tire
+        self.model = model
+        pairs = set()
+        for n in (0, 1):
+            pairs.update((m, n) for m in range(1, model.residual_axial_order + 1))
+        m_ret = max(model.max_axial_order, STATIC_AXIAL if points is not None else 0)
+        n_ret = max(model.max_circ_order, STATIC_CIRC if points is not None else 0)
+        pairs.update((m, n) for m in range(1, m_ret + 1) for n in range(0, n_ret + 1))
+        mm, nn = np.array(sorted(pairs)).T
+        self.basis: ShellModes = dm_modes(tire, mm, nn)
+        b = self.basis
+        self.retained_index = np.flatnonzero(
+            (b.m <= model.max_axial_order) & (b.n <= model.max_circ_order)
+            & (b.freq_hz <= model.structure_fmax_hz))
+        if self.retained_index.size == 0:
+            raise TirecavError('no shell mode below model.structure_fmax_hz')
+        self.retained: ShellModes = b.subset(self.retained_index)
+        self.k = b.stiffness
+        self.output_basis = bead_wrench(b)                       # (6, N_basis)
+        self.points = points
+        if points is None:
+            self.G = None
+            self.phi = np.eye(self.retained_index.size)          # dynamic -> retained
+            self.omega = self.retained.omega.copy()
+            self.labels = self.retained.labels()
+        else:
+            self._hold(points)
+
+    # ------------------------------------------------------------------ constraints
+    def _hold(self, points: Tuple[NDArray, NDArray]) -> None:
+        x, theta = points
+        self.G = self.basis.radial(x, theta)                     # (n_c, N_basis)
+        flex = (self.G / self.k) @ self.G.T
+        self._flex_cho = linalg.cho_factor(flex)
+        G_ret = self.G[:, self.retained_index]
+        n_c = G_ret.shape[0]
+        if n_c >= self.retained_index.size:
+            raise TirecavError(
+                f'{n_c} patch points need more than {self.retained_index.size} retained '
+                'shell modes: raise model.structure_fmax_hz or lower model.contact_points')
+        null = linalg.null_space(G_ret)                           # (N_ret, N_ret - rank)
+        k_ret = self.retained.stiffness
+        K_f = null.T @ (k_ret[:, None] * null)
+        w2, vec = linalg.eigh(K_f)                                # M = I in the null space
+        self.phi = null @ vec                                     # mass-normalised
+        self.omega = np.sqrt(np.maximum(w2, 0.0))
+        self.labels = [f's:held:{i}' for i in range(self.phi.shape[1])]
+
+    @property
+    def n_dynamic(self) -> int:
+        """Return the number of dynamic structural coordinates."""
+        return self.phi.shape[1]
+
+    def static_response(self, f: NDArray, d: Optional[NDArray] = None) -> NDArray:
+        """
+        Return the static response of the static basis to loads ``f``.
+
+        Parameters
+        ----------
+        f : ndarray, shape (N_basis,) or (N_basis, k)
+            Generalised forces.
+        d : ndarray, shape (n_c,) or (n_c, k), optional
+            Prescribed radial displacement at the patch points [m] (zero if None).
+
+        Returns
+        -------
+        ndarray
+            Static-basis coordinates, same trailing shape as ``f``.
+
+        """
+        f = np.asarray(f, dtype=float)
+        kinv = (1.0 / self.k).reshape((-1,) + (1,) * (f.ndim - 1))
+        s = kinv * f
+        if self.G is None:
+            return s
+        rhs = -(self.G @ s)
+        if d is not None:
+            rhs = rhs + d
+        lam = linalg.cho_solve(self._flex_cho, rhs)
+        return s + kinv * (self.G.T @ lam)
+
+    def contact_forces(self, f: NDArray, d: Optional[NDArray] = None) -> NDArray:
+        """Return the radial point forces of the patch [N] (outward positive) for loads f."""
+        if self.G is None:
+            raise TirecavError('contact_forces: the patch is not held')
+        s = (1.0 / self.k) * np.asarray(f, dtype=float)
+        rhs = -(self.G @ s) + (0.0 if d is None else d)
+        return linalg.cho_solve(self._flex_cho, rhs)
+
+    # ------------------------------------------------------------------ projections
+    def dynamic_load(self, f: NDArray) -> NDArray:
+        """Project static-basis generalised forces onto the dynamic coordinates."""
+        f = np.asarray(f, dtype=float)
+        return self.phi.T @ f[self.retained_index]
+
+    def dynamic_output(self) -> NDArray:
+        """Return the wrench per unit dynamic coordinate, shape (6, n_dynamic)."""
+        return self.output_basis[:, self.retained_index] @ self.phi
+
+    def dynamic_static_output(self, f: NDArray) -> NDArray:
+        """Return the static wrench of the dynamic coordinates alone under loads f."""
+        g = self.dynamic_load(f)
+        kinv = (1.0 / self.omega ** 2).reshape((-1,) + (1,) * (g.ndim - 1))
+        return self.dynamic_output() @ (kinv * g)
+
+    def residual_output(self, f: NDArray) -> NDArray:
+        """
+        Return the static correction of loads f: basis static minus dynamic static.
+
+        Returns
+        -------
+        ndarray, shape (6,) or (6, k)
+            Wrench [N, N m] per unit load amplitude.
+
+        """
+        return self.output_basis @ self.static_response(f) - self.dynamic_static_output(f)
+
+    def embed(self, q_dynamic: NDArray) -> NDArray:
+        """Return static-basis coordinates of dynamic coordinates."""
+        s = np.zeros(self.basis.m.size + 0, dtype=np.result_type(q_dynamic, float))
+        s[self.retained_index] = self.phi @ q_dynamic
+        return s
+
+    # ------------------------------------------------------------------ loads
+    def point_force(self, x: float, theta: float) -> NDArray:
+        """Return generalised forces of a unit outward radial point force at (x, theta)."""
+        return self.basis.radial(x, theta)[0]
+
+    def rigid_participation(self) -> NDArray:
+        """
+        Return ``int rho h phi_j . e dA`` for e = x, y, z of the wheel frame.
+
+        Returns
+        -------
+        ndarray, shape (3, N_basis)
+            [kg^0.5]; the generalised force of a body acceleration a is ``-Gamma a``.
+
+        """
+        b = self.basis
+        t = self.tire
+        odd = (b.m % 2 == 1)
+        ax_sin = np.where(odd, 2.0 * t.width / (b.m * np.pi), 0.0)   # int sin(l x) dx
+        rho_h_a = t.density * t.thickness * t.outer_radius
+        out = np.zeros((3, b.m.size))
+        n1 = b.n == 1
+        # e_r . z = -cos th, e_th . z = sin th; e_r . x = -sin th, e_th . x = -cos th
+        cos_f = n1 & (b.family == 0)       # w = W s cos, v = V s sin
+        sin_f = n1 & (b.family == 1)       # w = W s sin, v = -V s cos
+        out[2, cos_f] = rho_h_a * np.pi * (b.V - b.W)[cos_f] * ax_sin[cos_f]
+        out[0, sin_f] = rho_h_a * np.pi * (b.V - b.W)[sin_f] * ax_sin[sin_f]
+        # axial (y): u = U cos(l x) cos(n th): int cos(l x) dx = 0 for m >= 1
+        return out
