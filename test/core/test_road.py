@@ -65,7 +65,7 @@ def test_variance_equals_band_integral():
 
 
 def test_sampling_grid_and_determinism():
-    """Samples lie at t = i / rate and distance V t; the same seed reproduces the profile exactly."""
+    """Samples lie at t = i / rate, distance V t; the same seed gives the same profile."""
     a = iso8608_profile('B', 25.0, 2.0, 2000.0, seed=11)
     b = iso8608_profile('B', 25.0, 2.0, 2000.0, seed=11)
     c = iso8608_profile('B', 25.0, 2.0, 2000.0, seed=12)
