@@ -1,0 +1,581 @@
+"""
+The real-time spindle-loads node: road excitation in, spindle wrench out.
+
+The node reads its parameters (one per :data:`tirecav_core.parameters.REGISTRY` entry),
+builds one :class:`tirecav_core.simulation.Simulator`, and steps it once per
+``road_height`` message. It holds no physics: topics, parameters, statistics and
+diagnostics only. Topics (relative, so a namespace or a remapping moves them):
+
+``road_height`` (geometry_msgs/PointStamped, in)
+    Road elevation under the contact patch z_r = ``point.z`` [m]; the stamp is the time.
+``hub_displacement`` (geometry_msgs/Vector3Stamped, in)
+    Hub vertical displacement z_h = ``vector.z`` [m]; latest value used, 0 until one
+    arrives.
+``joint_states`` (sensor_msgs/JointState, in)
+    Wheel angle phi [rad]: position of the joint named by ``wheel_joint``; 0 until named.
+``spindle_wrench`` (geometry_msgs/WrenchStamped, out)
+    Exactly one per accepted ``road_height`` message, with its stamp, in order: the
+    wrench the tire applies to the hub about the spindle point, as a perturbation about
+    the static preload [N, N m].
+``spindle_preload`` (geometry_msgs/WrenchStamped, out, transient local)
+    The static preload, published once.
+``/diagnostics`` (diagnostic_msgs/DiagnosticArray, out)
+    Counters, rejections, gaps, loss of contact, suspected drops, step-time statistics,
+    active controls and the preload, every ``diagnostics_period_s``.
+
+The bad-input rules are in docs/node.md.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import math
+import sys
+import threading
+import time
+from typing import Any, Dict, List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
+import numpy as np
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange,
+                                ParameterDescriptor, SetParametersResult)
+import rclpy
+from rclpy.exceptions import (InvalidParameterTypeException,
+                              InvalidParameterValueException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                       ReliabilityPolicy)
+from sensor_msgs.msg import JointState
+
+from tirecav_core.errors import InputError, ParameterError, TirecavError
+from tirecav_core.parameters import ModelConfig, NODE_NAME, ParameterSpec, REGISTRY, spec
+from tirecav_ros import conversions
+
+#: The parameters that may change while the node runs (all others are read-only).
+RUNTIME_PARAMETERS = tuple(name for name, s in REGISTRY.items() if s.runtime)
+
+#: Input and output streams: every sample matters, so RELIABLE and a deep KEEP_LAST
+#: history (the depth is replaced by the ``qos_depth`` parameter, default 1000: a 1 kHz
+#: stream replayed from a bag is not thinned).
+STREAM_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        durability=DurabilityPolicy.VOLATILE)
+
+#: The preload: one latched message for late subscribers.
+PRELOAD_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST, depth=1,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: /diagnostics as diagnostic_updater publishes it.
+DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                             history=HistoryPolicy.KEEP_LAST, depth=10,
+                             durability=DurabilityPolicy.VOLATILE)
+
+#: Step statuses of :meth:`tirecav_core.simulation.Simulator.step`.
+STATUSES = ('ok', 'rejected_nonfinite', 'rejected_stamp', 'reset_gap', 'loss_of_contact')
+
+#: Statuses whose sample is not integrated and yields no wrench.
+REJECTED = ('rejected_nonfinite', 'rejected_stamp')
+
+#: Parameters rclpy declares itself.
+_RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+_LOG_THROTTLE_S = 1.0
+
+
+def stream_qos(depth: int) -> QoSProfile:
+    """Return :data:`STREAM_QOS` with history depth ``depth`` [messages]."""
+    return QoSProfile(reliability=STREAM_QOS.reliability, history=STREAM_QOS.history,
+                      depth=int(depth), durability=STREAM_QOS.durability)
+
+
+def descriptor_for(s: ParameterSpec) -> ParameterDescriptor:
+    """
+    Return the ParameterDescriptor of one registry entry.
+
+    The description carries the unit in brackets and the accepted range; numbers get a
+    ``floating_point_range`` or ``integer_range`` (inclusive, as ROS defines it: an
+    exclusive bound is enforced by the node's on-set callback); everything but the
+    run-time parameters is read-only.
+    """
+    unit = '' if s.unit == '-' else f' [{s.unit}]'
+    d = ParameterDescriptor(
+        name=s.name,
+        description=f'{s.description}{unit}',
+        additional_constraints=f'accepted: {s.range_text()}',
+        read_only=not s.runtime)
+    if s.kind in ('float', 'float_list') and (math.isfinite(s.low) or math.isfinite(s.high)):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(s.low), to_value=float(s.high), step=0.0)]
+    elif s.kind == 'int':
+        d.integer_range = [IntegerRange(from_value=int(s.low), to_value=int(s.high), step=1)]
+    return d
+
+
+def ros_default(s: ParameterSpec) -> Any:
+    """Return the registry default in the type rclpy declares it with."""
+    if s.kind == 'float_list':
+        return [float(v) for v in s.default]
+    if s.kind == 'float':
+        return float(s.default)
+    return s.default
+
+
+def plain_value(value: Any) -> Any:
+    """Return an rclpy parameter value as plain Python (arrays become lists)."""
+    if isinstance(value, (str, bytes, bool, int, float)) or value is None:
+        return value
+    try:
+        return list(value)
+    except TypeError:
+        return value
+
+
+class InputStatistics:
+    """
+    Counters and step timing of the ``road_height`` stream (plain Python, no ROS).
+
+    Suspected drops: PointStamped has no sequence counter, so a drop is inferred from
+    the stamps. Each interval between consecutive received samples (rejected stamps
+    excluded) is compared with the median of the last ``window`` intervals; an interval
+    longer than 1.5 median and no longer than ``max_gap_s`` counts
+    ``round(interval / median) - 1`` suspected drops. Longer intervals are gaps (the
+    simulator resets) and are counted as such.
+
+    Parameters
+    ----------
+    max_gap_s : float
+        Largest interval integrated [s].
+    window : int
+        Intervals in the running median.
+    timing_samples : int
+        Step times kept for the percentile (the latest ones).
+
+    """
+
+    MIN_INTERVALS = 5
+    DROP_FACTOR = 1.5
+
+    def __init__(self, max_gap_s: float, window: int = 201,
+                 timing_samples: int = 100_000) -> None:
+        self.max_gap_ns = conversions.seconds_to_ns(max_gap_s)
+        self.counts: Dict[str, int] = dict.fromkeys(STATUSES, 0)
+        self.received = 0
+        self.published = 0
+        self.suspected_drops = 0
+        self.loss_of_contact_events = 0
+        self.last_rejection = ''
+        self.last_status = ''
+        self._last_ns: Optional[int] = None
+        self._intervals: deque = deque(maxlen=window)
+        self._median_ns: Optional[int] = None
+        self._since_median = 0
+        self._steps: deque = deque(maxlen=timing_samples)
+        self._step_sum_ns = 0
+        self._step_count = 0
+        self._step_max_ns = 0
+
+    @property
+    def taken(self) -> int:
+        """Return the number of samples integrated (statuses other than rejected)."""
+        return self.received - self.rejected
+
+    @property
+    def rejected(self) -> int:
+        """Return the number of samples not integrated (they yield no wrench)."""
+        return sum(self.counts[s] for s in REJECTED)
+
+    @property
+    def median_interval_s(self) -> float:
+        """Return the running median input interval [s] (nan before enough samples)."""
+        return math.nan if self._median_ns is None else self._median_ns / conversions.NS_PER_S
+
+    def record(self, stamp_ns: int, status: str, step_ns: int, message: str = '') -> None:
+        """
+        Account for one ``road_height`` sample.
+
+        Parameters
+        ----------
+        stamp_ns : int
+            Stamp of the sample [ns].
+        status : str
+            Status returned by the simulator (one of :data:`STATUSES`).
+        step_ns : int
+            Time spent in the step [ns].
+        message : str
+            The simulator's explanation (kept for rejections).
+
+        """
+        self.received += 1
+        self.counts[status] = self.counts.get(status, 0) + 1
+        if status in REJECTED:
+            self.last_rejection = f'{status}: {message}' if message else status
+        if status == 'loss_of_contact' and self.last_status != 'loss_of_contact':
+            self.loss_of_contact_events += 1
+        self.last_status = status
+        self._steps.append(step_ns)
+        self._step_sum_ns += step_ns
+        self._step_count += 1
+        self._step_max_ns = max(self._step_max_ns, step_ns)
+        if status == 'rejected_stamp':
+            return
+        if self._last_ns is not None:
+            self._interval(stamp_ns - self._last_ns)
+        self._last_ns = stamp_ns
+
+    def _interval(self, dt_ns: int) -> None:
+        if dt_ns <= 0:
+            return
+        median = self._median_ns
+        if (median is not None and self.DROP_FACTOR * median < dt_ns <= self.max_gap_ns):
+            self.suspected_drops += max(0, round(dt_ns / median) - 1)
+        self._intervals.append(dt_ns)
+        self._since_median += 1
+        n = len(self._intervals)
+        if n >= self.MIN_INTERVALS and (median is None or n < 50 or self._since_median >= 50):
+            self._median_ns = sorted(self._intervals)[n // 2]
+            self._since_median = 0
+
+    def step_summary(self, reset: bool = True) -> Dict[str, float]:
+        """
+        Return step-time statistics since the last reset [us].
+
+        Returns
+        -------
+        dict
+            ``count``, ``mean_us``, ``p99_us``, ``max_us`` (nan when no step was made).
+
+        """
+        n = self._step_count
+        if n == 0:
+            out = {'count': 0, 'mean_us': math.nan, 'p99_us': math.nan, 'max_us': math.nan}
+        else:
+            out = {'count': n, 'mean_us': self._step_sum_ns / n / 1e3,
+                   'p99_us': float(np.percentile(np.fromiter(self._steps, float), 99)) / 1e3,
+                   'max_us': self._step_max_ns / 1e3}
+        if reset:
+            self._steps.clear()
+            self._step_sum_ns = 0
+            self._step_count = 0
+            self._step_max_ns = 0
+        return out
+
+
+class SpindleLoadsNode(Node):
+    """
+    ROS 2 node ``spindle_loads``: one simulator stepped per ``road_height`` message.
+
+    Parameters
+    ----------
+    node_name : str
+        Node name (default ``spindle_loads``, the section name of the parameters file).
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``namespace``, ``context``,
+        ``parameter_overrides``, ``cli_args``, ...).
+
+    Raises
+    ------
+    ParameterError
+        If a parameter is unknown, of the wrong type or out of range, or the parameters
+        do not form a valid model (e.g. rim radius not below outer radius).
+
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._lock = threading.Lock()
+        self._sim = None
+        try:
+            self._setup()
+        except BaseException:
+            self.destroy_node()
+            raise
+
+    def _setup(self) -> None:
+        """Declare parameters, build the simulator, create the topics."""
+        self._check_unknown_overrides()
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        values = self._declare_registry()
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        config = ModelConfig.from_params(values)
+        self._config = config
+        self._frame_id: str = values['frame_id']
+        self._wheel_joint: str = values['wheel_joint']
+        depth = values['qos_depth']
+        self.stats = InputStatistics(values['max_gap_s'])
+        self._window_counts = dict(self.stats.counts)
+        self._window_drops = 0
+        self._hub = 0.0
+        self._angle = 0.0
+        self._t0_ns: Optional[int] = None
+        self.side_counts = {'hub_messages': 0, 'hub_rejected_nonfinite': 0,
+                            'joint_messages': 0, 'joint_rejected_nonfinite': 0,
+                            'joint_missing': 0}
+
+        from tirecav_core.simulation import Simulator
+        started = time.perf_counter()
+        self._sim = Simulator(config, case='deformed')
+        self.build_time_s = time.perf_counter() - started
+        self._preload = np.asarray(self._sim.preload, dtype=float)
+
+        self._wrench_pub = self.create_publisher(WrenchStamped, 'spindle_wrench',
+                                                 stream_qos(depth))
+        self._preload_pub = self.create_publisher(WrenchStamped, 'spindle_preload',
+                                                  PRELOAD_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                               DIAGNOSTICS_QOS)
+        self.create_subscription(PointStamped, 'road_height', self._on_road,
+                                 stream_qos(depth))
+        self.create_subscription(Vector3Stamped, 'hub_displacement', self._on_hub,
+                                 stream_qos(depth))
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states,
+                                 stream_qos(depth))
+        self._publish_preload()
+        self.create_timer(values['diagnostics_period_s'], self.publish_diagnostics)
+        self.get_logger().info(
+            f'model ready in {self.build_time_s:.2f} s; controls '
+            f'{self._controls_text()}; preload fz {self._preload[2]:.1f} N')
+
+    # ---------------------------------------------------------------- parameters
+
+    def _check_unknown_overrides(self) -> None:
+        """Reject overrides that name no parameter (a typo would be lost silently)."""
+        for name in self._parameter_overrides:
+            if not (name in REGISTRY or name in _RCLPY_PARAMETERS
+                    or name.startswith('qos_overrides.')):
+                spec(name)
+
+    def _declare_registry(self) -> Dict[str, Any]:
+        """Declare every registry parameter; return the validated values."""
+        values = {}
+        for name, s in REGISTRY.items():
+            try:
+                p = self.declare_parameter(name, ros_default(s), descriptor_for(s))
+            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                reason = str(exc).split('Reason: ', 1)[-1]
+                if isinstance(exc, InvalidParameterTypeException) or \
+                        reason.startswith('Wrong parameter type'):
+                    given = plain_value(self._parameter_overrides[name].value)
+                    reason = f'expected a {_kind_text(s.kind)}, got {given!r}'
+                raise ParameterError(name, reason) from None
+            values[name] = s.validate(plain_value(p.value))
+        return values
+
+    def _validate_parameters(self, params: List[Parameter]) -> SetParametersResult:
+        """On-set callback: check each value against the registry; say why if not."""
+        for p in params:
+            s = REGISTRY.get(p.name)
+            if s is None:
+                continue
+            try:
+                s.validate(plain_value(p.value))
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: List[Parameter]) -> None:
+        """Post-set callback: hand accepted run-time changes to the simulator."""
+        if self._sim is None:
+            return
+        changes = {p.name: REGISTRY[p.name].validate(plain_value(p.value))
+                   for p in params if p.name in RUNTIME_PARAMETERS}
+        if not changes:
+            return
+        with self._lock:
+            try:
+                self._sim.set_controls(changes)
+            except TirecavError as exc:
+                self.get_logger().error(f'controls not applied: {exc}')
+                return
+        self.get_logger().info(f'controls now {self._controls_text()}')
+
+    def _controls_text(self) -> str:
+        return ', '.join(f'{k}={_text(v)}' for k, v in self.controls.items())
+
+    @property
+    def controls(self) -> Dict[str, Any]:
+        """Return the active run-time controls of the simulator."""
+        return dict(self._sim.controls)
+
+    @property
+    def preload(self) -> np.ndarray:
+        """Return the static preload ``(6,)`` [N, N m]."""
+        return self._preload.copy()
+
+    @property
+    def config(self) -> ModelConfig:
+        """Return the configuration the simulator was built from."""
+        return self._config
+
+    # ---------------------------------------------------------------- inputs
+
+    def _on_road(self, msg: PointStamped) -> None:
+        stamp_ns, height = conversions.road_from_msg(msg)
+        if self._t0_ns is None:
+            self._t0_ns = stamp_ns
+        # Time relative to the first sample, from exact integer nanoseconds: an epoch
+        # stamp as a double would carry only ~0.2 us resolution.
+        t = (stamp_ns - self._t0_ns) / conversions.NS_PER_S
+        with self._lock:
+            started = time.perf_counter_ns()
+            result = self._sim.step(t, height, hub=self._hub, wheel_angle=self._angle)
+            step_ns = time.perf_counter_ns() - started
+        status = result.status
+        self.stats.record(stamp_ns, status, step_ns, result.message)
+        if status in REJECTED:
+            self.get_logger().warning(
+                f'road_height sample at {stamp_ns} ns rejected ({status}): '
+                f'{result.message}', throttle_duration_sec=_LOG_THROTTLE_S)
+            return
+        if status != 'ok':
+            self.get_logger().warning(
+                f'road_height sample at {stamp_ns} ns: {status}: {result.message}',
+                throttle_duration_sec=_LOG_THROTTLE_S)
+        try:
+            out = conversions.wrench_to_msg(result.wrench, msg.header.stamp, self._frame_id)
+        except InputError as exc:
+            self.stats.counts['rejected_nonfinite'] += 1
+            self.stats.last_rejection = f'non-finite output: {exc}'
+            self.get_logger().error(f'wrench not published: {exc}',
+                                    throttle_duration_sec=_LOG_THROTTLE_S)
+            return
+        self._wrench_pub.publish(out)
+        self.stats.published += 1
+
+    def _on_hub(self, msg: Vector3Stamped) -> None:
+        z = conversions.hub_from_msg(msg)
+        self.side_counts['hub_messages'] += 1
+        if not math.isfinite(z):
+            self.side_counts['hub_rejected_nonfinite'] += 1
+            self.get_logger().warning(f'hub_displacement {z!r} ignored (not finite); '
+                                      f'keeping {self._hub:g} m',
+                                      throttle_duration_sec=_LOG_THROTTLE_S)
+            return
+        self._hub = z
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        self.side_counts['joint_messages'] += 1
+        angle = conversions.wheel_angle_from_joint_state(msg, self._wheel_joint)
+        if angle is None:
+            self.side_counts['joint_missing'] += 1
+            return
+        if not math.isfinite(angle):
+            self.side_counts['joint_rejected_nonfinite'] += 1
+            self.get_logger().warning(f'{self._wheel_joint} position {angle!r} ignored '
+                                      f'(not finite); keeping {self._angle:g} rad',
+                                      throttle_duration_sec=_LOG_THROTTLE_S)
+            return
+        self._angle = angle
+
+    # ---------------------------------------------------------------- outputs
+
+    def _publish_preload(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        self._preload_pub.publish(conversions.wrench_to_msg(self._preload, stamp,
+                                                            self._frame_id))
+
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """
+        Return the current diagnostic status and start a new timing window.
+
+        Counters are totals since start; the step-time statistics cover the samples
+        since the previous status. The level is WARN if anything was rejected, reset,
+        lost contact or was suspected dropped since the previous status.
+        """
+        st = self.stats
+        timing = st.step_summary(reset=True)
+        window = {k: st.counts[k] - self._window_counts.get(k, 0) for k in st.counts}
+        drops = st.suspected_drops - self._window_drops
+        self._window_counts = dict(st.counts)
+        self._window_drops = st.suspected_drops
+        trouble = [f'{window[k]} {k}' for k in STATUSES if k != 'ok' and window[k]]
+        if drops:
+            trouble.append(f'{drops} suspected drops')
+        if trouble:
+            level, message = DiagnosticStatus.WARN, ', '.join(trouble)
+        elif st.received == 0:
+            level, message = DiagnosticStatus.OK, 'waiting for road_height'
+        else:
+            level, message = DiagnosticStatus.OK, 'ok'
+        items = [
+            ('inputs_received', st.received),
+            ('inputs_taken', st.taken),
+            ('inputs_rejected', st.rejected),
+            ('outputs_published', st.published),
+        ]
+        items += [(f'status.{k}', st.counts[k]) for k in STATUSES]
+        items += [
+            ('last_rejection', st.last_rejection),
+            ('gaps', st.counts['reset_gap']),
+            ('loss_of_contact_events', st.loss_of_contact_events),
+            ('loss_of_contact_samples', st.counts['loss_of_contact']),
+            ('suspected_drops', st.suspected_drops),
+            ('median_interval_s', st.median_interval_s),
+            ('step_count', timing['count']),
+            ('step_us_mean', timing['mean_us']),
+            ('step_us_p99', timing['p99_us']),
+            ('step_us_max', timing['max_us']),
+        ]
+        items += list(self.side_counts.items())
+        items += [(f'active.{k}', v) for k, v in self.controls.items()]
+        items += [(f'preload.{k}', float(v))
+                  for k, v in zip(('fx', 'fy', 'fz', 'mx', 'my', 'mz'), self._preload)]
+        items.append(('model_build_s', self.build_time_s))
+        return DiagnosticStatus(level=level, name=f'{self.get_fully_qualified_name()}',
+                                message=message, hardware_id=self._frame_id,
+                                values=conversions.key_values(items))
+
+    def publish_diagnostics(self) -> None:
+        """Publish one ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics``."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [self.diagnostic_status()]
+        self._diag_pub.publish(msg)
+
+
+def _kind_text(kind: str) -> str:
+    return {'float': 'floating-point number (write 1.0, not 1)', 'int': 'whole number',
+            'bool': 'true or false', 'str': 'text',
+            'float_list': 'list of floating-point numbers'}[kind]
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return f'{value:g}' if isinstance(value, float) else str(value)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """
+    Run the node until shutdown (console script ``spindle_loads_node``).
+
+    Returns
+    -------
+    int
+        0 after a normal shutdown, 2 when the parameters are invalid (one line on
+        standard error names the parameter).
+
+    """
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = SpindleLoadsNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except TirecavError as exc:
+        print(f'spindle_loads_node: error: {exc}', file=sys.stderr)
+        status = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
