@@ -102,11 +102,11 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
                              f'{wheel_angle_rad!r}')
     tire = config.tire
     contact = None
-    points = None
+    patch = None
     if case == 'deformed':
-        from tirecav_core.contact import contact_points
-        points = contact_points(tire, config.contact, config.model.contact_points)
-    structure = Structure(tire, config.model, points)
+        from tirecav_core.contact import contact_patch
+        patch = contact_patch(tire, config.contact, config.model.contact_points)
+    structure = Structure(tire, config.model, patch)
     drive = 'force' if case == 'free' else 'road'
     builder = Builder(input_names=(drive, 'hub'))
 
@@ -147,12 +147,12 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     cavity = None
     if config.cavity.enabled:
         from tirecav_core.coupling import add_cavity
-        cavity = add_cavity(builder, structure, config, case,
-                            contact.unit_field if contact is not None else None)
-
-    if config.secondary_cavities.enabled and cavity is not None:
-        from tirecav_core.secondary import add_secondary_cavities
-        add_secondary_cavities(builder, cavity, config, wheel_angle_rad)
+        block = add_cavity(builder, structure, config, case,
+                           contact.unit_field if contact is not None else None)
+        cavity = block.modes
+        if config.secondary_cavities.enabled:
+            from tirecav_core.secondary import add_secondary_cavities
+            add_secondary_cavities(builder, block, config, wheel_angle_rad)
 
     _add_residual_modes(builder, structure, acc_loads, tire.loss_factor)
     system = builder.build()

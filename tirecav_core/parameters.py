@@ -195,7 +195,7 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
     _p('model.cavity_max_circ_order', 'int', 12, '-',
        'Largest circumferential order p of cavity modes', low=0, high=200),
     _p('model.contact_points', 'int', 24, '-',
-       'Collocation points across the contact patch (circumferential)', low=2, high=400),
+       'Gauss points across the contact patch (circumferential)', low=2, high=400),
     # Outputs.
     _p('output.rim_pressure_path', 'bool', True, '-',
        'Add the cavity pressure on the rim to the spindle wrench'),

@@ -11,7 +11,7 @@ Two sets of Donnell-Mushtari modes are used (``shell.py``):
 
 For a load vector f (generalised forces on the static basis) the static response of the
 whole basis is ``K^-1 f``; with the patch held (radial displacement prescribed at
-collocation points, ``G s = d``) it is the constrained solution
+the weak sense over the patch, ``G s = d``) it is the constrained solution
 ``s = K^-1 (f + G^T lam)``, ``lam = (G K^-1 G^T)^-1 (d - G K^-1 f)``. The dynamic
 coordinates are the retained modes (free tire) or the fixed-interface modes of the
 retained set with the patch held (deformed tire: Craig-Bampton, model-notes item 4). The
@@ -23,7 +23,7 @@ Kurdila, *Fundamentals of Structural Dynamics*, 2006, sec. 14.6).
 
 from __future__ import annotations
 
-from typing import Optional, Tuple
+from typing import Optional
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,21 +48,22 @@ class Structure:
         The shell.
     model : ModelParameters
         Truncation.
-    points : tuple of ndarray, optional
-        (x [m], theta [rad]) of the collocation points whose radial displacement is
-        prescribed (the contact patch); None for the free tire.
+    patch : Patch, optional
+        Contact patch (``contact.py``): quadrature points and the weighted pressure
+        basis that impose the radial displacement in the weak sense,
+        ``G s = int psi_i w dA``; None for the free tire.
 
     """
 
     def __init__(self, tire: TireParameters, model: ModelParameters,
-                 points: Optional[Tuple[NDArray, NDArray]] = None) -> None:
+                 patch=None) -> None:
         self.tire = tire
         self.model = model
         pairs = set()
         for n in (0, 1):
             pairs.update((m, n) for m in range(1, model.residual_axial_order + 1))
-        m_ret = max(model.max_axial_order, STATIC_AXIAL if points is not None else 0)
-        n_ret = max(model.max_circ_order, STATIC_CIRC if points is not None else 0)
+        m_ret = max(model.max_axial_order, STATIC_AXIAL if patch is not None else 0)
+        n_ret = max(model.max_circ_order, STATIC_CIRC if patch is not None else 0)
         pairs.update((m, n) for m in range(1, m_ret + 1) for n in range(0, n_ret + 1))
         mm, nn = np.array(sorted(pairs)).T
         self.basis: ShellModes = dm_modes(tire, mm, nn)
@@ -75,27 +76,27 @@ class Structure:
         self.retained: ShellModes = b.subset(self.retained_index)
         self.k = b.stiffness
         self.output_basis = bead_wrench(b)                       # (6, N_basis)
-        self.points = points
-        if points is None:
+        self.patch = patch
+        if patch is None:
             self.G = None
             self.phi = np.eye(self.retained_index.size)          # dynamic -> retained
             self.omega = self.retained.omega.copy()
             self.labels = self.retained.labels()
         else:
-            self._hold(points)
+            self._hold(patch)
 
     # ------------------------------------------------------------------ constraints
-    def _hold(self, points: Tuple[NDArray, NDArray]) -> None:
-        x, theta = points
-        self.G = self.basis.radial(x, theta)                     # (n_c, N_basis)
+    def _hold(self, patch) -> None:
+        self.G = patch.constraint_matrix(self.basis)              # (n_c, N_basis)
         flex = (self.G / self.k) @ self.G.T
         self._flex_cho = linalg.cho_factor(flex)
         G_ret = self.G[:, self.retained_index]
         n_c = G_ret.shape[0]
         if n_c >= self.retained_index.size:
             raise TirecavError(
-                f'{n_c} patch points need more than {self.retained_index.size} retained '
-                'shell modes: raise model.structure_fmax_hz or lower model.contact_points')
+                f'{n_c} patch pressure functions need more than '
+                f'{self.retained_index.size} retained '
+                'shell modes: raise model.structure_fmax_hz')
         null = linalg.null_space(G_ret)                           # (N_ret, N_ret - rank)
         k_ret = self.retained.stiffness
         K_f = null.T @ (k_ret[:, None] * null)
@@ -118,7 +119,7 @@ class Structure:
         f : ndarray, shape (N_basis,) or (N_basis, k)
             Generalised forces.
         d : ndarray, shape (n_c,) or (n_c, k), optional
-            Prescribed radial displacement at the patch points [m] (zero if None).
+            Prescribed weak radial displacement ``int psi_i w dA`` [m^3] (zero if None).
 
         Returns
         -------
@@ -138,7 +139,7 @@ class Structure:
         return s + kinv * (self.G.T @ lam)
 
     def contact_forces(self, f: NDArray, d: Optional[NDArray] = None) -> NDArray:
-        """Return the radial point forces of the patch [N] (outward positive) for loads f."""
+        """Return the contact pressure coefficients lam [Pa] (outward positive) for loads f."""
         if self.G is None:
             raise TirecavError('contact_forces: the patch is not held')
         s = (1.0 / self.k) * np.asarray(f, dtype=float)
