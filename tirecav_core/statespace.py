@@ -1,0 +1,761 @@
+"""
+Modal state-space form of an AssembledSystem, its reduction and exact discretization.
+
+Continuous system (time convention exp(+i omega t), see ``assembly.py``)::
+
+    M x'' + C x' + K x = B u + B_acc u''          (viscous equivalent of the loss factors)
+    y = Cx x + D u
+
+Input accelerations are removed exactly by two changes of variables (derived in
+``docs/time-domain.md``). With ``G2 = M^-1 B_acc`` and ``z = x - G2 u``::
+
+    M z'' + C z' + K z = (B - K G2) u - C G2 u'
+
+and with ``G3 = M^-1 C G2`` and ``v = z' + G3 u`` the input derivative cancels::
+
+    z' = v - G3 u
+    v' = -M^-1 K z - M^-1 C v + M^-1 (B - K G2 + C G3) u
+    y  = Cx z + (D + Cx G2) u
+
+so the first-order state ``s = [z; v]`` obeys ``s' = A s + Bs u``, ``y = Cs s + Ds u``
+with no input derivative. The physical coordinates are recovered as ``x = z + G2 u``,
+``x' = v - G3 u + G2 u'``.
+
+Modal form: ``A = V diag(lambda) V^-1``. A is real, so eigenvalues are real or come in
+conjugate pairs; one modal coordinate ``q_k = (V^-1 s)_k`` is kept per real eigenvalue
+and per pair (the member with Im lambda > 0), and ``s = Re(V diag(w) q)`` with weight
+``w = 2`` for a pair and 1 for a real mode. Every mode is an independent scalar complex
+equation ``q_k' = lambda_k q_k + b_k u`` and ``y = Re(c diag(w) q) + D u``.
+
+Discretization is exact per mode (first-order or zero-order hold of the input); a
+discrete system simulates long records with blocked matrix products
+(:meth:`DiscreteModal.simulate`) and single samples with :meth:`DiscreteModal.step`.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+import threading
+from typing import Optional, Tuple
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import linalg
+from scipy.signal import lfilter
+
+from tirecav_core.assembly import AssembledSystem
+from tirecav_core.errors import InputError, TirecavError
+
+#: Samples per block of the blocked batch simulation (see :meth:`DiscreteModal.simulate`).
+BLOCK = 64
+#: Blocks processed per chunk (bounds the memory of the batch simulation).
+CHUNK_BLOCKS = 4096
+#: Discretizations kept per ModalStateSpace (least recently used are dropped).
+CACHE_SIZE = 256
+#: |lambda dt| below which the hold integrals use their Taylor series.
+_SERIES = 1e-3
+_ONE = np.ones(1)
+
+
+def _first_order(system: AssembledSystem) -> Tuple[NDArray, ...]:
+    """Return ``A, Bs, Cs, Ds, G2, G3`` of the viscous-equivalent first-order form."""
+    visc = system.viscous_equivalent()
+    n = visc.n_states
+    try:
+        sol = linalg.solve(visc.M, np.hstack([visc.K, visc.C, visc.B, visc.B_acc]))
+    except linalg.LinAlgError as exc:
+        raise TirecavError(f'statespace: the mass matrix M is singular ({exc})') from None
+    n_in = visc.B.shape[1]
+    MiK = sol[:, :n]
+    MiC = sol[:, n:2 * n]
+    MiB = sol[:, 2 * n:2 * n + n_in]
+    G2 = sol[:, 2 * n + n_in:]
+    G3 = MiC @ G2
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-MiK, -MiC]])
+    Bs = np.vstack([-G3, MiB - MiK @ G2 + MiC @ G3])
+    Cs = np.hstack([visc.Cx, np.zeros((visc.Cx.shape[0], n))])
+    Ds = visc.D + visc.Cx @ G2
+    return A, Bs, Cs, Ds, G2, G3
+
+
+def continuous(system: AssembledSystem) -> Tuple[NDArray, NDArray, NDArray, NDArray]:
+    """
+    Real first-order state-space ``(A, B, C, D)`` of the viscous-equivalent system.
+
+    The state is ``s = [z; v]`` with ``z = x - M^-1 B_acc u`` and
+    ``v = z' + M^-1 C M^-1 B_acc u`` (module docstring): no input derivative appears.
+
+    Parameters
+    ----------
+    system : AssembledSystem
+        Second-order system; its loss factors are replaced by modal viscous damping
+        (:meth:`AssembledSystem.viscous_equivalent`).
+
+    Returns
+    -------
+    A : ndarray, shape (2n, 2n)
+        State matrix [1/s].
+    B : ndarray, shape (2n, n_in)
+        Input matrix.
+    C : ndarray, shape (n_out, 2n)
+        Output matrix.
+    D : ndarray, shape (n_out, n_in)
+        Feed-through, ``D + Cx M^-1 B_acc``.
+
+    """
+    A, Bs, Cs, Ds, _, _ = _first_order(system)
+    return A, Bs, Cs, Ds
+
+
+def _hold_integrals(lam: NDArray, dt: float) -> Tuple[NDArray, NDArray, NDArray]:
+    """
+    Return ``phi = exp(lam dt)``, ``g0 = int_0^dt exp(lam s) ds`` and ``g1``.
+
+    ``g1 = int_0^dt exp(lam (dt - s)) s / dt ds`` weights the end-of-interval sample of a
+    linearly interpolated input (Franklin, Powell and Workman, *Digital Control of
+    Dynamic Systems*, 3rd ed., 1998, sec. 6.3.2): ``g0 = dt phi_1(x)``,
+    ``g1 = dt phi_2(x)`` with ``x = lam dt``, ``phi_1 = (e^x - 1) / x``,
+    ``phi_2 = (e^x - 1 - x) / x^2``; Taylor series for small ``|x|``.
+    """
+    x = lam * dt
+    phi = np.exp(x)
+    small = np.abs(x) < _SERIES
+    xs = np.where(small, 1.0, x)
+    em1 = np.expm1(xs)
+    phi1 = np.where(small, 1.0 + x / 2.0 + x * x / 6.0 + x ** 3 / 24.0, em1 / xs)
+    phi2 = np.where(small, 0.5 + x / 6.0 + x * x / 24.0 + x ** 3 / 120.0,
+                    (em1 - xs) / (xs * xs))
+    return phi, dt * phi1, dt * phi2
+
+
+@dataclass(frozen=True)
+class ModalStateSpace:
+    """
+    Continuous state-space in diagonal complex modal form.
+
+    ``q_k' = lam_k q_k + b_k u``, ``y = Re(c diag(weight) q) + D u``; the first-order
+    state is ``s = Re(V diag(weight) q) + S_static u`` and ``q = W s``.
+
+    Attributes
+    ----------
+    lam : ndarray, complex, shape (m,)
+        One eigenvalue per real mode or conjugate pair (Im >= 0) [1/s], sorted by
+        damped frequency.
+    weight : ndarray, shape (m,)
+        2 for a conjugate pair, 1 for a real mode.
+    b : ndarray, complex, shape (m, n_in)
+        Modal input matrix ``(V^-1 Bs)``.
+    c : ndarray, complex, shape (n_out, m)
+        Modal output matrix ``Cs V``.
+    D : ndarray, shape (n_out, n_in)
+        Feed-through, including the static correction of dropped modes.
+    V : ndarray, complex, shape (2n, m)
+        Right eigenvectors (columns) of the kept modes.
+    W : ndarray, complex, shape (m, 2n)
+        Matching rows of ``V^-1``.
+    S_static : ndarray, shape (2n, n_in)
+        Quasi-static first-order state of the dropped modes per unit input.
+    G2, G3 : ndarray, shape (n, n_in)
+        ``M^-1 B_acc`` and ``M^-1 C M^-1 B_acc`` (physical coordinates, module docstring).
+    state_labels : tuple of str
+        Labels of the n physical coordinates x.
+    input_names, output_names : tuple of str
+        Channels of u and y.
+    fmax_hz : float
+        Reduction limit [Hz] (``inf``: complete).
+
+    """
+
+    lam: NDArray
+    weight: NDArray
+    b: NDArray
+    c: NDArray
+    D: NDArray
+    V: NDArray
+    W: NDArray
+    S_static: NDArray
+    G2: NDArray
+    G3: NDArray
+    state_labels: Tuple[str, ...]
+    input_names: Tuple[str, ...]
+    output_names: Tuple[str, ...]
+    fmax_hz: float = np.inf
+    _cache: 'OrderedDict' = field(default_factory=OrderedDict, repr=False, compare=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    @classmethod
+    def from_system(cls, system: AssembledSystem) -> 'ModalStateSpace':
+        """
+        Build the modal form of ``continuous(system)``.
+
+        Parameters
+        ----------
+        system : AssembledSystem
+            Second-order system (loss factors become viscous damping).
+
+        """
+        A, Bs, Cs, Ds, G2, G3 = _first_order(system)
+        lam_all, V_all = linalg.eig(A)
+        if not np.all(np.isfinite(lam_all)):
+            raise TirecavError('statespace: non-finite eigenvalues of the state matrix')
+        keep = lam_all.imag >= 0.0
+        n_pair = int(np.sum(lam_all.imag > 0.0))
+        if n_pair != int(np.sum(lam_all.imag < 0.0)):
+            raise TirecavError('statespace: eigenvalues of the real state matrix are not in '
+                               'conjugate pairs')
+        try:
+            W_all = linalg.inv(V_all)
+        except linalg.LinAlgError:
+            raise TirecavError('statespace: the state matrix is defective (no complete set '
+                               'of eigenvectors)') from None
+        idx = np.flatnonzero(keep)
+        lam = lam_all[idx]
+        order = np.lexsort((lam.real, np.abs(lam.imag), np.abs(lam)))
+        idx = idx[order]
+        lam = lam_all[idx]
+        V = V_all[:, idx]
+        W = W_all[idx]
+        real = lam.imag == 0.0
+        weight = np.where(real, 1.0, 2.0)
+        b = W @ Bs
+        c = Cs @ V
+        # A real eigenvalue has a real eigenvector; drop the rounding residue of inv().
+        lam = np.where(real, lam.real, lam)
+        V[:, real] = V[:, real].real
+        W[real] = W[real].real
+        b[real] = b[real].real
+        c[:, real] = c[:, real].real
+        return cls(lam=lam, weight=weight, b=b, c=c, D=Ds, V=V, W=W,
+                   S_static=np.zeros_like(Bs), G2=G2, G3=G3,
+                   state_labels=tuple(system.state_labels),
+                   input_names=tuple(system.input_names),
+                   output_names=tuple(system.output_names))
+
+    @property
+    def n_modes(self) -> int:
+        """Return the number of modal coordinates (pairs count once)."""
+        return self.lam.size
+
+    @property
+    def n_states(self) -> int:
+        """Return the number of real first-order states the modes represent."""
+        return int(np.sum(self.weight))
+
+    @property
+    def freq_hz(self) -> NDArray:
+        """Return the damped frequencies ``Im(lam) / 2 pi`` [Hz]."""
+        return self.lam.imag / (2.0 * np.pi)
+
+    def frf(self, freq_hz: NDArray) -> NDArray:
+        """
+        Frequency response ``y / u`` of the continuous system.
+
+        Parameters
+        ----------
+        freq_hz : array_like, shape (n_f,)
+            Frequencies [Hz].
+
+        Returns
+        -------
+        ndarray, complex, shape (n_f, n_out, n_in)
+            ``sum_k w_k / 2 [c_k b_k / (i omega - lam_k) + conj] + D``.
+
+        """
+        s = 2j * np.pi * np.atleast_1d(np.asarray(freq_hz, dtype=float))
+        cw = self.c * (0.5 * self.weight)
+        r = 1.0 / (s[:, None] - self.lam[None, :])
+        rc = 1.0 / (s[:, None] - np.conj(self.lam)[None, :])
+        out = np.einsum('ok,fk,ka->foa', cw, r, self.b)
+        out += np.einsum('ok,fk,ka->foa', np.conj(cw), rc, np.conj(self.b))
+        return out + self.D[None]
+
+    def dc_gain(self) -> NDArray:
+        """Return the static gain ``y / u`` at omega = 0, shape (n_out, n_in)."""
+        return self.D + self._static_modal(np.ones(self.n_modes, dtype=bool))[0]
+
+    def _static_modal(self, mask: NDArray) -> Tuple[NDArray, NDArray]:
+        """Return the static output and first-order state of the modes in ``mask``."""
+        lam = self.lam[mask]
+        if np.any(np.abs(lam) == 0.0):
+            raise TirecavError('statespace: a mode with lambda = 0 has no static response')
+        q = -self.b[mask] / lam[:, None]
+        w = self.weight[mask][:, None]
+        y = np.real(self.c[:, mask] @ (w * q))
+        s = np.real(self.V[:, mask] @ (w * q))
+        return y, s
+
+    def reduce(self, fmax_hz: float, rtol: float = 0.0,
+               band_rtol: float = 1e-3) -> 'ModalStateSpace':
+        """
+        Keep the modes up to ``fmax_hz``; move the static part of the others into D.
+
+        A conjugate pair is kept when its damped frequency ``|Im lam| / 2 pi`` is at most
+        ``fmax_hz``; a real (overdamped) mode when its corner frequency ``|lam| / 2 pi``
+        is. Each dropped mode contributes ``Re(w c_k (-b_k / lam_k))`` to D (static
+        correction), so the static gain is unchanged. A mode above ``fmax_hz`` is kept
+        anyway when the part of its response that the static correction misses,
+        ``w |c_k b_k| omega / (|lam_k| |i omega - lam_k|)`` at ``omega = 2 pi fmax_hz``,
+        exceeds ``band_rtol`` times the channel's response scale (below): the stiff
+        pseudo-modes that carry the mass-like residual of input accelerations have no
+        static part at all and must stay.
+
+        With ``rtol > 0`` two kinds of negligible modes are also treated:
+
+        - modes the inputs cannot excite (``max_a |b_ka| <= rtol |W_k| |Bs_a|``, e.g. the
+          antisymmetric family under a symmetric load) are dropped;
+        - modes whose largest possible output contribution
+          ``w |c_ok| |b_ka| / |Re lam_k|`` (the modal peak) is at most ``rtol`` times the
+          largest response of the same input in the same output group (forces or
+          moments) keep their state (it matters when controls switch) but lose their
+          output row, and their static output moves into D.
+
+        Parameters
+        ----------
+        fmax_hz : float
+            Highest kept frequency [Hz], > 0 (``inf`` keeps every mode).
+        rtol : float
+            Relative threshold of negligible modes (0: none).
+        band_rtol : float
+            Relative in-band remainder above which a mode beyond ``fmax_hz`` is kept.
+
+        """
+        if not (fmax_hz > 0.0):
+            raise TirecavError(f'reduce: fmax_hz must be positive, got {fmax_hz!r}')
+        if not (rtol >= 0.0 and np.isfinite(rtol)):
+            raise TirecavError(f'reduce: rtol must be finite and >= 0, got {rtol!r}')
+        wmax = 2.0 * np.pi * fmax_hz
+        real = self.lam.imag == 0.0
+        keep = np.where(real, np.abs(self.lam) <= wmax, np.abs(self.lam.imag) <= wmax)
+        if band_rtol is not None and np.any(~keep):
+            scale = self._channel_scale(keep)
+            rem = (self.weight[None, :, None] * np.abs(self.c)[:, :, None]
+                   * np.abs(self.b)[None, :, :]) * wmax / (
+                np.abs(self.lam) * np.abs(1j * wmax - self.lam))[None, :, None]
+            share = (rem / np.maximum(scale, 1e-300)[:, None, :]).max(axis=(0, 2))
+            keep |= share > band_rtol
+        silent = np.zeros_like(keep)
+        if rtol > 0.0:
+            b_norm = np.linalg.norm(self._input_matrix(), axis=0)
+            w_norm = np.linalg.norm(self.W, axis=1)
+            ctrl = np.max(np.abs(self.b) / np.maximum(np.outer(w_norm, b_norm), 1e-300),
+                          axis=1)
+            keep &= ctrl > rtol
+            silent = keep & (self._peak_share(keep) <= rtol)
+        D = self.D
+        S_static = self.S_static
+        if np.any(~keep):
+            y_drop, s_drop = self._static_modal(~keep)
+            D = D + y_drop
+            S_static = S_static + s_drop
+        c = self.c.copy()
+        if np.any(silent):
+            D = D + self._static_modal(silent)[0]
+            c[:, silent] = 0.0
+        # observable modes first (the batch simulation skips the output of the others)
+        idx = np.concatenate([np.flatnonzero(keep & ~silent), np.flatnonzero(silent)])
+        return replace(self, lam=self.lam[idx], weight=self.weight[idx], b=self.b[idx],
+                       c=c[:, idx], D=D, V=self.V[:, idx], W=self.W[idx],
+                       S_static=S_static, fmax_hz=min(fmax_hz, self.fmax_hz),
+                       _cache=OrderedDict(), _lock=threading.Lock())
+
+    def _input_matrix(self) -> NDArray:
+        """Return the first-order input matrix ``Bs = V diag(w) b`` (real part)."""
+        return np.real(self.V @ (self.weight[:, None] * self.b))
+
+    def _channel_scale(self, mask: NDArray) -> NDArray:
+        """
+        Response scale of each channel, shape (n_out, n_in).
+
+        The scale of input a in output group g (forces, the first three outputs, or
+        moments) is the largest ``|H_oa|`` over o in g at omega = 0 and at the damped
+        frequencies of the modes in ``mask``.
+        """
+        f = np.concatenate([[0.0], np.abs(self.freq_hz[mask])])
+        H = np.abs(self.frf(f)).max(axis=0)
+        groups = [np.arange(min(3, H.shape[0])), np.arange(3, H.shape[0])]
+        scale = np.zeros_like(H)
+        for g in groups:
+            if g.size:
+                scale[g] = H[g].max(axis=0)
+        return scale
+
+    def _peak_share(self, mask: NDArray) -> NDArray:
+        """
+        Largest modal peak of each mode relative to the response scale of its channel.
+
+        The peak bound is ``w |c_ok| |b_ka| / |Re lam_k|``; the scale is
+        :meth:`_channel_scale` of the modes in ``mask``.
+        """
+        scale = self._channel_scale(mask)
+        peak = (self.weight[None, :, None] * np.abs(self.c)[:, :, None]
+                * np.abs(self.b)[None, :, :]) / np.maximum(np.abs(self.lam.real),
+                                                           1e-300)[None, :, None]
+        share = peak / np.maximum(scale, 1e-300)[:, None, :]
+        return share.max(axis=(0, 2))
+
+    def equilibrium(self, u: NDArray) -> NDArray:
+        """
+        Return the modal state at rest under the constant input ``u``.
+
+        ``q_k = -b_k u / lam_k``; the output is then ``dc_gain() @ u``.
+        """
+        u = np.asarray(u, dtype=float).reshape(-1)
+        if np.any(self.lam == 0.0):
+            raise TirecavError('statespace: a mode with lambda = 0 has no static equilibrium')
+        return -(self.b @ u) / self.lam
+
+    def to_physical(self, q: NDArray, u: NDArray, du: Optional[NDArray] = None
+                    ) -> Tuple[NDArray, NDArray]:
+        """
+        Return the physical coordinates ``(x, x')`` of a modal state.
+
+        Parameters
+        ----------
+        q : ndarray, complex, shape (m,)
+            Modal state.
+        u, du : ndarray, shape (n_in,)
+            Input and its time derivative [unit/s] (default zero) at the same instant.
+
+        """
+        n = len(self.state_labels)
+        u = np.asarray(u, dtype=float).reshape(-1)
+        du = np.zeros_like(u) if du is None else np.asarray(du, dtype=float).reshape(-1)
+        s = np.real(self.V @ (self.weight * q)) + self.S_static @ u
+        x = s[:n] + self.G2 @ u
+        xd = s[n:] - self.G3 @ u + self.G2 @ du
+        return x, xd
+
+    def from_physical(self, x: NDArray, xd: NDArray, u: NDArray,
+                      du: Optional[NDArray] = None) -> NDArray:
+        """Return the modal state of the physical coordinates ``(x, x')`` (inverse map)."""
+        u = np.asarray(u, dtype=float).reshape(-1)
+        du = np.zeros_like(u) if du is None else np.asarray(du, dtype=float).reshape(-1)
+        s = np.concatenate([x - self.G2 @ u, xd + self.G3 @ u - self.G2 @ du])
+        q = self.W @ s
+        return np.where(self.lam.imag == 0.0, q.real, q)
+
+    def discretize(self, dt: float, method: str = 'foh') -> 'DiscreteModal':
+        """
+        Exact discretization of every mode for the sample interval ``dt``.
+
+        ``foh`` (default) interpolates the input linearly between samples (exact for
+        piecewise-linear inputs, no half-sample delay); ``zoh`` holds it constant. The
+        result is cached by ``(dt, method)``, so irregular stamps that repeat cost one
+        dictionary look-up.
+
+        Parameters
+        ----------
+        dt : float
+            Sample interval [s], > 0 and finite.
+        method : str
+            ``foh`` or ``zoh``.
+
+        """
+        if method not in ('foh', 'zoh'):
+            raise TirecavError(f"discretize: method must be 'foh' or 'zoh', got {method!r}")
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise InputError(f'discretize: dt must be a positive finite time [s], got {dt!r}')
+        key = (dt, method)
+        with self._lock:
+            hit = self._cache.get(key)
+            if hit is not None:
+                self._cache.move_to_end(key)
+                return hit
+        phi, g0, g1 = _hold_integrals(self.lam, dt)
+        if method == 'foh':
+            beta0 = (g0 - g1)[:, None] * self.b
+            beta1 = g1[:, None] * self.b
+        else:
+            beta0 = g0[:, None] * self.b
+            beta1 = np.zeros_like(self.b)
+        real = self.lam.imag == 0.0
+        for arr in (beta0, beta1):
+            arr[real] = arr[real].real
+        phi = np.where(real, phi.real, phi)
+        disc = DiscreteModal(dt=dt, method=method, lam=self.lam, phi=phi, beta0=beta0,
+                             beta1=beta1, cw=self.c * self.weight, D=self.D)
+        with self._lock:
+            self._cache[key] = disc
+            while len(self._cache) > CACHE_SIZE:
+                self._cache.popitem(last=False)
+        return disc
+
+
+@dataclass(frozen=True)
+class DiscreteModal:
+    """
+    Exactly discretized modal system.
+
+    ``q[n] = phi q[n-1] + beta0 u[n-1] + beta1 u[n]`` (per mode),
+    ``y[n] = Re(cw q[n]) + D u[n]``; q is the continuous modal state at the sample
+    instants, so states carry over between discretizations of different ``dt``.
+
+    Attributes
+    ----------
+    dt : float
+        Sample interval [s].
+    method : str
+        ``foh`` or ``zoh``.
+    lam, phi : ndarray, complex, shape (m,)
+        Continuous eigenvalues [1/s] and ``exp(lam dt)``.
+    beta0, beta1 : ndarray, complex, shape (m, n_in)
+        Input weights of the start and end samples of an interval.
+    cw : ndarray, complex, shape (n_out, m)
+        Output matrix with the pair weights folded in.
+    D : ndarray, shape (n_out, n_in)
+        Feed-through.
+
+    """
+
+    dt: float
+    method: str
+    lam: NDArray
+    phi: NDArray
+    beta0: NDArray
+    beta1: NDArray
+    cw: NDArray
+    D: NDArray
+    _blocked: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def n_inputs(self) -> int:
+        """Return the number of inputs."""
+        return self.D.shape[1]
+
+    @property
+    def n_observable(self) -> int:
+        """Return the number of leading modes with an output row (the others have none)."""
+        nz = np.flatnonzero(np.any(self.cw != 0.0, axis=0))
+        return int(nz[-1]) + 1 if nz.size else 0
+
+    def equilibrium(self, u: NDArray) -> NDArray:
+        """Return the modal state at rest under the constant input ``u``."""
+        u = np.asarray(u, dtype=float).reshape(-1)
+        b_sum = (self.beta0 + self.beta1) @ u
+        # Fixed point of the recursion: q = b_sum / (1 - phi), identical to -b u / lam.
+        return b_sum / (1.0 - self.phi)
+
+    def output(self, q: NDArray, u: NDArray) -> NDArray:
+        """Return ``y = Re(cw q) + D u``."""
+        return (self.cw @ q).real + self.D @ u
+
+    def step(self, q: NDArray, u_prev: NDArray, u: NDArray) -> Tuple[NDArray, NDArray]:
+        """
+        Advance one interval.
+
+        Parameters
+        ----------
+        q : ndarray, complex, shape (m,)
+            Modal state at the previous sample.
+        u_prev, u : ndarray, shape (n_in,)
+            Inputs at the previous and at the new sample.
+
+        Returns
+        -------
+        q_new : ndarray, complex, shape (m,)
+            State at the new sample.
+        y : ndarray, shape (n_out,)
+            Output at the new sample.
+
+        """
+        q_new = self.phi * q + self.beta0 @ u_prev + self.beta1 @ u
+        return q_new, (self.cw @ q_new).real + self.D @ u
+
+    def frf(self, freq_hz: NDArray) -> NDArray:
+        """
+        Frequency response of the discrete system at ``z = exp(i omega dt)``.
+
+        ``H(z) = sum_k 1/2 [cw_k (beta0_k + beta1_k z) / (z - phi_k) + conj] + D``
+        (the hold's input transfer is in ``beta0 + beta1 z``).
+
+        Returns
+        -------
+        ndarray, complex, shape (n_f, n_out, n_in)
+
+        """
+        z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(freq_hz, dtype=float)) * self.dt)
+        zz = z[:, None, None]
+        num = self.beta0[None] + self.beta1[None] * zz
+        numc = np.conj(self.beta0)[None] + np.conj(self.beta1)[None] * zz
+        r = num / (zz - self.phi[None, :, None])
+        rc = numc / (zz - np.conj(self.phi)[None, :, None])
+        out = 0.5 * (np.einsum('ok,fka->foa', self.cw, r)
+                     + np.einsum('ok,fka->foa', np.conj(self.cw), rc))
+        return out + self.D[None]
+
+    def to_real(self) -> Tuple[NDArray, NDArray, NDArray, NDArray]:
+        """
+        Real discrete state-space ``(Ad, Bd, Cd, Dd)`` of the same system.
+
+        State ``xi = q - beta1 u`` (so no input of the new sample enters the state), one
+        real state per real mode, ``[Re xi, Im xi]`` per pair; for ``scipy.signal.dlsim``
+        with ``dt``. Use :meth:`real_state` for its initial state.
+        """
+        real = self.lam.imag == 0.0
+        sizes = np.where(real, 1, 2)
+        ns = int(np.sum(sizes))
+        n_in = self.n_inputs
+        G = self.phi[:, None] * self.beta1 + self.beta0
+        Ad = np.zeros((ns, ns))
+        Bd = np.zeros((ns, n_in))
+        Cd = np.zeros((self.cw.shape[0], ns))
+        i = 0
+        for k in range(self.phi.size):
+            a, bb = self.phi[k].real, self.phi[k].imag
+            if real[k]:
+                Ad[i, i] = a
+                Bd[i] = G[k].real
+                Cd[:, i] = self.cw[:, k].real
+                i += 1
+            else:
+                Ad[i:i + 2, i:i + 2] = [[a, -bb], [bb, a]]
+                Bd[i] = G[k].real
+                Bd[i + 1] = G[k].imag
+                Cd[:, i] = self.cw[:, k].real
+                Cd[:, i + 1] = -self.cw[:, k].imag
+                i += 2
+        Dd = self.D + (self.cw @ self.beta1).real
+        return Ad, Bd, Cd, Dd
+
+    def real_state(self, q: NDArray, u: NDArray) -> NDArray:
+        """Return the state of :meth:`to_real` for the modal state ``q`` at input ``u``."""
+        xi = q - self.beta1 @ np.asarray(u, dtype=float).reshape(-1)
+        real = self.lam.imag == 0.0
+        parts = []
+        for k in range(xi.size):
+            parts.append([xi[k].real] if real[k] else [xi[k].real, xi[k].imag])
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def _block_matrices(self, L: int) -> Tuple[NDArray, NDArray, NDArray, NDArray]:
+        """
+        Return the matrices of the blocked simulation for blocks of ``L`` samples.
+
+        For a block with start state ``Q`` and input window ``u[0..L]`` (L + 1 samples,
+        the first shared with the previous block), the outputs at samples 1..L are
+        ``[Re Q, Im Q] @ P + window @ T`` and the end state is ``phi^L Q + window @ E``.
+        """
+        hit = self._blocked.get(L)
+        if hit is not None:
+            return hit
+        m = self.phi.size
+        n_in = self.n_inputs
+        n_out = self.cw.shape[0]
+        j = np.arange(L + 1)
+        # powers by the exponential, not repeated products: phi^j = exp(lam j dt)
+        pw = np.exp(np.outer(j * self.dt, self.lam))            # (L+1, m)
+        pw[:, self.lam.imag == 0.0] = pw[:, self.lam.imag == 0.0].real
+        # end state: E[i] = phi^(L-i) beta1 [i >= 1] + phi^(L-1-i) beta0 [i <= L-1]
+        E = np.zeros((L + 1, m, n_in), dtype=complex)
+        E[1:] += pw[L - j[1:]][:, :, None] * self.beta1[None]
+        E[:-1] += pw[L - 1 - j[:-1]][:, :, None] * self.beta0[None]
+        E = E.transpose(0, 2, 1).reshape((L + 1) * n_in, m)
+        # interleaved [re, im] columns: the product viewed as complex is the end state
+        Er = np.empty(((L + 1) * n_in, 2 * m))
+        Er[:, 0::2] = E.real
+        Er[:, 1::2] = E.imag
+        # free response at samples 1..L of the observable modes: Re(cw phi^j Q), with the
+        # rows interleaved to match the [re, im] view of the complex states
+        k_obs = self.n_observable
+        cwp = self.cw[None, :, :k_obs] * pw[1:, None, :k_obs]     # (L, n_out, k_obs)
+        P = np.empty((2 * k_obs, L * n_out))
+        P[0::2] = cwp.real.transpose(2, 0, 1).reshape(k_obs, L * n_out)
+        P[1::2] = -cwp.imag.transpose(2, 0, 1).reshape(k_obs, L * n_out)
+        # forced response: Markov parameters h1[d] = Re(cw phi^d beta1), h0 likewise
+        h1 = np.einsum('ok,dk,ka->doa', self.cw, pw[:L], self.beta1).real
+        h0 = np.einsum('ok,dk,ka->doa', self.cw, pw[:L], self.beta0).real
+        T = np.zeros((L + 1, n_in, L, n_out))
+        for jj in range(1, L + 1):
+            for i in range(0, jj + 1):
+                blk = np.zeros((n_out, n_in))
+                if i >= 1:
+                    blk += h1[jj - i]
+                if i <= jj - 1:
+                    blk += h0[jj - 1 - i]
+                if i == jj:
+                    blk += self.D
+                T[i, :, jj - 1, :] = blk.T
+        T = T.reshape((L + 1) * n_in, L * n_out)
+        phiL = pw[L]
+        out = (Er, P, T, phiL)
+        self._blocked[L] = out
+        return out
+
+    def simulate(self, u: NDArray, q0: Optional[NDArray] = None,
+                 return_state: bool = False, block: int = BLOCK):
+        """
+        Simulate a regularly sampled input record.
+
+        Parameters
+        ----------
+        u : ndarray, shape (N,) or (N, n_in)
+            Inputs at the samples ``t = n dt``.
+        q0 : ndarray, complex, shape (m,), optional
+            Modal state at sample 0 (default: the static equilibrium of ``u[0]``).
+        return_state : bool
+            Also return the modal state at the last sample.
+        block : int
+            Samples per block (tuning only; results agree to rounding).
+
+        Returns
+        -------
+        y : ndarray, shape (N, n_out)
+            Outputs; ``y[0] = Re(cw q0) + D u[0]``.
+        q : ndarray, complex, shape (m,)
+            State at the last sample (only with ``return_state``).
+
+        Notes
+        -----
+        Each mode is an independent first-order recursion, so the record is cut into
+        blocks of ``block`` samples: the end state of every block is one matrix product
+        of the block's inputs, a scan over blocks carries the states, and the outputs
+        of all blocks are two more matrix products (free response of the block-start
+        states and the block-local convolution with the Markov parameters). The cost per
+        sample is about ``2 n_in m + 4 n_out m + 2 n_in n_out block`` multiply-adds in
+        BLAS, against a Python-level loop per sample for ``scipy.signal.dlsim``.
+
+        """
+        u = np.asarray(u, dtype=float)
+        if u.ndim == 1:
+            u = u[:, None]
+        n_in = self.n_inputs
+        if u.ndim != 2 or u.shape[1] != n_in:
+            raise InputError(f'simulate: u must have shape (N, {n_in}), got {u.shape}')
+        if not np.all(np.isfinite(u)):
+            raise InputError('simulate: u contains NaN or infinite values')
+        N = u.shape[0]
+        n_out = self.cw.shape[0]
+        y = np.empty((N, n_out))
+        if N == 0:
+            return (y, q0) if return_state else y
+        q = self.equilibrium(u[0]) if q0 is None else np.asarray(q0, dtype=complex).copy()
+        y[0] = self.output(q, u[0])
+        L = int(block)
+        n_blocks = (N - 1) // L
+        m = self.phi.size
+        if n_blocks > 0:
+            Er, P, T, phiL = self._block_matrices(L)
+            k_obs = self.n_observable
+            uc = np.ascontiguousarray(u)
+            row = uc.strides[0]
+            for b0 in range(0, n_blocks, CHUNK_BLOCKS):
+                nb = min(CHUNK_BLOCKS, n_blocks - b0)
+                start = b0 * L
+                win = np.lib.stride_tricks.as_strided(
+                    uc[start:], shape=(nb, L + 1, n_in), strides=(L * row, row, uc.strides[1]),
+                    writeable=False).reshape(nb, (L + 1) * n_in)
+                Rc = (win @ Er).view(complex)
+                # block-start states: Q[0] = q, Q[b + 1] = phi^L Q[b] + Rc[b] (per mode)
+                Q = np.empty((nb, m), dtype=complex)
+                Q[0] = q
+                for k in range(m):
+                    col = lfilter(_ONE, [1.0, -phiL[k]], Rc[:, k], zi=[phiL[k] * q[k]])[0]
+                    Q[1:, k] = col[:-1]
+                    q[k] = col[-1]
+                Y = Q[:, :k_obs].view(float) @ P
+                Y += win @ T
+                y[start + 1:start + 1 + nb * L] = Y.reshape(nb * L, n_out)
+        for n in range(1 + n_blocks * L, N):
+            q, y[n] = self.step(q, u[n - 1], u[n])
+        return (y, q) if return_state else y
