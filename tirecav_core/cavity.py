@@ -326,8 +326,7 @@ class CavityModes:
 
         """
         r = _check_radius_values(r)
-        out = _radial_eval(self.p, self.k_radial, self.coef_j, self.coef_y, r, 0)
-        return _finite(out, 'radial shape', r)
+        return _finite(self._radial_unique(r, 0), 'radial shape', r)
 
     def radial_derivative(self, r: ArrayLike) -> NDArray:
         """
@@ -345,8 +344,15 @@ class CavityModes:
 
         """
         r = _check_radius_values(r)
-        out = _radial_eval(self.p, self.k_radial, self.coef_j, self.coef_y, r, 1)
-        return _finite(out, 'radial derivative', r)
+        return _finite(self._radial_unique(r, 1), 'radial derivative', r)
+
+    def _radial_unique(self, r: NDArray, derivative: int) -> NDArray:
+        """Evaluate each distinct radial function once (cos/sin pairs and q share R)."""
+        keys = np.stack([self.p, self.k_radial, self.coef_j, self.coef_y], axis=1)
+        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+        out = _radial_eval(uniq[:, 0].astype(int), uniq[:, 1], uniq[:, 2], uniq[:, 3], r,
+                           derivative)
+        return out[:, np.ravel(inverse)]
 
     def shape(self, r: ArrayLike, x: ArrayLike, theta: ArrayLike) -> NDArray:
         """
