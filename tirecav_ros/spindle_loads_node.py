@@ -134,6 +134,30 @@ def plain_value(value: Any) -> Any:
         return value
 
 
+def parameter_table() -> str:
+    """
+    Return the Markdown table of every node parameter, generated from the registry.
+
+    Columns: name, type, default, unit, accepted range, whether it may change at run
+    time, description. docs/node.md embeds this table (a test keeps them equal).
+    """
+    rows = ['| parameter | type | default | unit | accepted | run time | description |',
+            '|---|---|---|---|---|---|---|']
+    for name, s in REGISTRY.items():
+        default = s.default
+        if s.kind == 'float_list':
+            default = '[' + ', '.join(f'{v:g}' for v in default) + ']'
+        else:
+            default = _text(default)
+        accepted = s.range_text()
+        if s.unit != '-' and accepted.endswith(' ' + s.unit):
+            accepted = accepted[:-len(s.unit) - 1]
+        cells = [f'`{name}`', s.kind, default, s.unit, accepted,
+                 'yes' if s.runtime else 'no', s.description]
+        rows.append('| ' + ' | '.join(c.replace('|', '\\|') for c in cells) + ' |')
+    return '\n'.join(rows) + '\n'
+
+
 class InputStatistics:
     """
     Counters and step timing of the ``road_height`` stream (plain Python, no ROS).
