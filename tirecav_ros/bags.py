@@ -37,7 +37,7 @@ from pathlib import Path
 import shutil
 import struct
 import tempfile
-from typing import Callable, Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -241,21 +241,21 @@ def _layout(msgtype: str, rec: bytes, joint: str) -> Optional[_Layout]:
     pos = 12 + flen                    # relative to the byte after the encapsulation
     if 4 + pos > len(rec) or flen == 0:
         return None
-    same = [(0, 2), (12, 16)]
+    same = [(0, 2), (12, 16)]       # CDR little-endian; frame_id length
     if msgtype in (POINT_STAMPED, VECTOR3_STAMPED, WRENCH_STAMPED):
         count = 6 if msgtype == WRENCH_STAMPED else 3
         start = _align(pos, 8)
-        if 4 + start + 8 * count != len(rec):
+        if not 0 <= len(rec) - (4 + start + 8 * count) < 8:
             return None
         return _Layout(len(rec), 4 + start, count, tuple(same))
     if msgtype != JOINT_STATE:
         return None
-    body_from = 4 + pos
 
     def u32(p: int) -> Tuple[int, int]:
         p = _align(p, 4)
         if 4 + p + 4 > len(rec):
             raise IndexError
+        same.append((4 + p, 8 + p))         # counts and lengths fix the layout
         return struct.unpack_from('<I', rec, 4 + p)[0], p + 4
 
     try:
@@ -266,15 +266,12 @@ def _layout(msgtype: str, rec: bytes, joint: str) -> Optional[_Layout]:
             if slen == 0 or 4 + p + slen > len(rec):
                 return None
             names.append(rec[4 + p:4 + p + slen - 1].decode('utf-8'))
+            same.append((4 + p, 4 + p + slen))
             p += slen
         npos, p = u32(p)
-        if joint not in names:
-            return None
-        index = names.index(joint)
-        if index >= npos:
-            return None
-        p = _align(p, 8)
-        value = 4 + p + 8 * index
+        index = names.index(joint) if joint in names else npos
+        p = _align(p, 8) if npos else p
+        value = 4 + p + 8 * index if index < npos else -1      # -1: joint absent
         p += 8 * npos
         nvel, p = u32(p)
         p = (_align(p, 8) if nvel else p) + 8 * nvel
@@ -282,18 +279,23 @@ def _layout(msgtype: str, rec: bytes, joint: str) -> Optional[_Layout]:
         p = (_align(p, 8) if neff else p) + 8 * neff
     except (IndexError, UnicodeDecodeError):
         return None
-    if 4 + p != len(rec):
+    # Trailing bytes (rclpy's serializer appends up to 8) do not change the layout.
+    if not 0 <= len(rec) - (4 + p) <= 8:
         return None
-    same.append((body_from, value))
     return _Layout(len(rec), value, 1, tuple(same))
+
+
+def _deserialize(store, msgtype: str, rec: bytes):
+    from rosbags.serde import SerdeError
+    try:
+        return store.deserialize_cdr(rec, msgtype)
+    except (SerdeError,) + _READ_ERRORS as exc:
+        raise InputError(f'cannot decode a {msgtype} message: {exc}') from None
 
 
 def _decode_one(store, msgtype: str, rec: bytes, joint: str) -> Tuple[int, float]:
     """Decode one record with rosbags: ``(stamp [ns], value)``; value NaN if absent."""
-    try:
-        msg = store.deserialize_cdr(rec, msgtype)
-    except _READ_ERRORS as exc:
-        raise InputError(f'cannot decode a {msgtype} message: {exc}') from None
+    msg = _deserialize(store, msgtype, rec)
     stamp = int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
     if msgtype == POINT_STAMPED:
         return stamp, float(msg.point.z)
@@ -349,15 +351,16 @@ def decode_records(msgtype: str, rows: NDArray, joint: str = 'wheel_joint',
             sec = good[:, 4:8].copy().view('<i4').ravel().astype(np.int64)
             nsec = good[:, 8:12].copy().view('<u4').ravel().astype(np.int64)
             stamps[ok] = sec * NS_PER_S + nsec
-            picked = good[:, lay.value:lay.value + 8 * lay.count].copy().view('<f8')
-            pick = 2 if width == 1 and msgtype != JOINT_STATE else 0
-            values[ok] = picked[:, pick:pick + 1] if width == 1 else picked
+            if lay.value >= 0:
+                picked = good[:, lay.value:lay.value + 8 * lay.count].copy().view('<f8')
+                pick = 2 if width == 1 and msgtype != JOINT_STATE else 0
+                values[ok] = picked[:, pick:pick + 1] if width == 1 else picked
             slow = ~ok
     if slow.any():
         store = store or typestore()
         for i in np.flatnonzero(slow):
             if msgtype == WRENCH_STAMPED:
-                msg = store.deserialize_cdr(rows[i].tobytes(), msgtype)
+                msg = _deserialize(store, msgtype, rows[i].tobytes())
                 stamps[i] = int(msg.header.stamp.sec) * NS_PER_S + msg.header.stamp.nanosec
                 f, m = msg.wrench.force, msg.wrench.torque
                 values[i] = [f.x, f.y, f.z, m.x, m.y, m.z]
@@ -396,8 +399,6 @@ def _mcap_records(cids: NDArray, log_ns: NDArray, payload: NDArray,
     hdr['pub'] = log_ns
     hbytes = hdr.view(np.uint8)
     src = np.concatenate([hbytes, payload])
-    size = _MCAP_HEADER + plen
-    excl = np.cumsum(size) - size
     # Interleave: each record is its 31 header bytes then its payload.
     starts = np.empty(2 * n, dtype=np.int64)
     lens = np.empty(2 * n, dtype=np.int64)
@@ -406,9 +407,7 @@ def _mcap_records(cids: NDArray, log_ns: NDArray, payload: NDArray,
     pexcl = np.cumsum(plen) - plen
     starts[1::2] = hbytes.size + pexcl
     lens[1::2] = plen
-    out = _ragged_gather(src, starts, lens)
-    assert out.size == int(excl[-1] + size[-1]) if n else True
-    return out
+    return _ragged_gather(src, starts, lens)
 
 
 def _bulk_writer_class():
@@ -1022,7 +1021,7 @@ class TopicSeries:
 
     @property
     def count(self) -> int:
-        """Number of messages."""
+        """Return the number of messages."""
         return int(self.stamp_ns.size)
 
 
@@ -1290,5 +1289,3 @@ def record_digest(path: str, topics: Sequence[str] = (WRENCH_TOPIC,)) -> str:
                 h.update(b.data[b.start[i]:b.start[i] + b.length[i]].tobytes())
     return h.hexdigest()
 
-
-Callback = Callable[[str, int, bytes], None]

@@ -1,0 +1,84 @@
+"""
+``tirecav road``: write an input bag with a random ISO 8608 road profile.
+
+The profile (:func:`tirecav_core.road.iso8608_profile`) is sampled in time at the given
+speed; the bag (:func:`tirecav_ros.bags.write_input_bag`) holds ``road_height``,
+``joint_states`` (the wheel angle of rolling without slip at the effective rolling
+radius a - h_bar / 3) and, with ``--hub-zero``, a ``hub_displacement`` topic of zeros.
+The tire geometry (a, h_bar) and the joint name come from ``--config`` / ``-p``.
+"""
+
+import argparse
+
+from tirecav_core.errors import ParameterError
+from tirecav_ros.cli.common import add_config_args, load_config
+
+CLASSES = tuple('ABCDEFGH')
+
+
+def register(subparsers) -> None:
+    """Add the ``road`` subcommand."""
+    parser = subparsers.add_parser(
+        'road', help='write an input bag with an ISO 8608 random road profile',
+        description='Random road of an ISO 8608 class (G_d(n0) geometric means, '
+                    'waviness 2) sampled in time at a constant speed, written as an MCAP '
+                    'bag with road_height, joint_states and optionally hub_displacement.')
+    parser.add_argument('--iso-class', required=True, type=str.upper, choices=CLASSES,
+                        help='road class A (very good) .. H (very poor)')
+    parser.add_argument('--speed-kmh', required=True, type=float, metavar='V',
+                        help='travel speed [km/h]')
+    parser.add_argument('--duration', required=True, type=float, metavar='S',
+                        help='duration [s]')
+    parser.add_argument('--rate-hz', required=True, type=float, metavar='R',
+                        help='sampling rate of the road messages [Hz]')
+    parser.add_argument('--seed', type=int, default=0, metavar='N',
+                        help='random seed of the phases (default 0)')
+    parser.add_argument('--envelope', action=argparse.BooleanOptionalAction, default=True,
+                        help='average the profile over the static contact length '
+                             '2 a sin(theta_c) (default: on)')
+    parser.add_argument('--envelope-length', type=float, default=None, metavar='M',
+                        help='enveloping length [m] instead of the static contact length')
+    parser.add_argument('--hub-zero', action='store_true',
+                        help='also write a hub_displacement topic of zeros')
+    parser.add_argument('--start-time', type=float, default=0.0, metavar='S',
+                        help='stamp of the first sample [s] (default 0)')
+    parser.add_argument('--out', required=True, metavar='BAG',
+                        help='bag directory to create (must not exist)')
+    add_config_args(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate the profile and write the bag; return the exit status."""
+    import numpy as np
+
+    from tirecav_core import road
+    from tirecav_ros import bags
+
+    config = load_config(args)
+    if not args.speed_kmh > 0.0:
+        raise ParameterError('--speed-kmh', f'expected a speed > 0, got {args.speed_kmh}')
+    if not np.isfinite(args.start_time) or args.start_time < 0.0:
+        raise ParameterError('--start-time', f'expected a time >= 0, got {args.start_time}')
+    a, h = config.tire.outer_radius, config.contact.static_depth
+    envelope = 0.0
+    if args.envelope:
+        envelope = (road.contact_length(a, h) if args.envelope_length is None
+                    else args.envelope_length)
+    speed = args.speed_kmh / 3.6
+    prof = road.iso8608_profile(args.iso_class, speed, args.duration, args.rate_hz,
+                                seed=args.seed, envelope_length_m=envelope)
+    r_e = road.rolling_radius(a, h)
+    angle = road.wheel_angle(prof.distance, r_e)
+    stamps = bags.seconds_to_ns(prof.t + args.start_time)
+    counts = bags.write_input_bag(args.out, stamps, prof.z, wheel_angle=angle,
+                                  write_hub=args.hub_zero,
+                                  wheel_joint=config.values['wheel_joint'])
+    n_low, n_nyq = road.iso8608_band(speed, args.duration, args.rate_hz)
+    print(f'ISO 8608 class {args.iso_class}: {prof.t.size} samples at {args.rate_hz:g} Hz, '
+          f'{speed:.3f} m/s over {prof.distance[-1]:.1f} m')
+    print(f'band {n_low:.4g} .. {n_nyq:.4g} cycles/m, rms elevation '
+          f'{1e3 * float(np.std(prof.z)):.3f} mm, envelope length {envelope:.4f} m, '
+          f'rolling radius {r_e:.4f} m')
+    print(f'wrote {args.out}: ' + ', '.join(f'{t} {c}' for t, c in counts.items()))
+    return 0
