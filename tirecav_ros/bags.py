@@ -1288,4 +1288,3 @@ def record_digest(path: str, topics: Sequence[str] = (WRENCH_TOPIC,)) -> str:
                 h.update(int(b.log_ns[i]).to_bytes(8, 'little', signed=True))
                 h.update(b.data[b.start[i]:b.start[i] + b.length[i]].tobytes())
     return h.hexdigest()
-
