@@ -23,9 +23,9 @@ spindle_loads:
       axial_fraction: 0.5  # Axial position of the point force as a fraction of the width
       angle_deg: 0.0  # Angle of the point force from the contact-patch centre, about +y [deg]
     model:
-      structure_fmax_hz: 1200.0  # Keep shell modes below this frequency [Hz]
+      structure_fmax_hz: 1800.0  # Keep shell modes below this frequency [Hz]
       max_axial_order: 9  # Largest axial order m of shell modes
-      max_circ_order: 20  # Largest circumferential order n of shell modes
+      max_circ_order: 45  # Largest circumferential order n of shell modes
       residual_axial_order: 2000  # Axial orders summed for the static (residual-flexibility) correction
       cavity_fmax_hz: 1500.0  # Keep acoustic cavity modes below this frequency [Hz]
       cavity_max_circ_order: 12  # Largest circumferential order p of cavity modes

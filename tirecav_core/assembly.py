@@ -230,6 +230,38 @@ class AssembledSystem:
         return replace(self, C=self.C + np.diag(c), K_loss=np.zeros_like(self.K_loss),
                        extra=())
 
+    def pruned(self) -> 'AssembledSystem':
+        """
+        Return the system without the states that cannot affect an output.
+
+        States are grouped into the connected components of the coupling pattern of M,
+        C, K, K_loss and the frequency-dependent terms; a component is kept when an input
+        drives one of its states and an output reads one of them. The others are exact
+        zeros of the transfer function (e.g. the shell modes with n != 1 of the free tire,
+        or the antisymmetric family of the patch-held tire), so the FRF is unchanged.
+        """
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
+        pattern = (self.M != 0) | (self.C != 0) | (self.K != 0) | (self.K_loss != 0)
+        for P, Q, _ in self.extra:
+            pattern = pattern | ((np.abs(P) @ np.abs(Q)) != 0)
+        pattern = pattern | pattern.T
+        _, comp = connected_components(csr_matrix(pattern), directed=False)
+        driven = np.any(self.B != 0, axis=1) | np.any(self.B_acc != 0, axis=1)
+        read = np.any(self.Cx != 0, axis=0)
+        keep_comp = np.intersect1d(comp[driven], comp[read])
+        keep = np.isin(comp, keep_comp)
+        if np.all(keep):
+            return self
+        idx = np.flatnonzero(keep)
+        sub = np.ix_(idx, idx)
+        extra = tuple((P[idx], Q[:, idx], g) for P, Q, g in self.extra)
+        return replace(self, M=self.M[sub], C=self.C[sub], K=self.K[sub],
+                       K_loss=self.K_loss[sub], B=self.B[idx], B_acc=self.B_acc[idx],
+                       Cx=self.Cx[:, idx], state_labels=tuple(self.state_labels[i]
+                                                              for i in idx),
+                       extra=extra)
+
     def select_inputs(self, names: Sequence[str]) -> 'AssembledSystem':
         """Return the system restricted to the named inputs."""
         i = self._index(self.input_names, names)

@@ -71,6 +71,12 @@ class Patch:
     x_nodes: NDArray
     x_weights: NDArray
 
+    @property
+    def parity(self) -> NDArray:
+        """Return 0 for pressure functions even in theta, 1 for odd ones (per row)."""
+        n_th, n_x = PRESSURE_ORDERS
+        return np.repeat(np.arange(n_th) % 2, n_x)
+
     def constraint_matrix(self, modes) -> NDArray:
         """
         Return ``G_ij = int psi_i w_j dA`` over the patch for shell modes [m^2 per coord].
@@ -89,6 +95,8 @@ class Patch:
         nth = np.multiply.outer(self.theta_nodes, keys[0])
         ang = np.where(keys[1] == 1, np.sin(nth), np.cos(nth))          # (n_t, n_keys)
         circ = (P_t * self.theta_weights) @ ang                          # (n_th, n_keys)
+        # exact zeros of the symmetric quadrature: odd integrands over (-theta_p, theta_p)
+        circ[np.not_equal.outer(np.arange(n_th) % 2, keys[1])] = 0.0
         m_u, m_inv = np.unique(modes.m, return_inverse=True)
         lam = m_u * np.pi / modes.tire.width
         axial = (P_x * self.x_weights) @ np.sin(np.multiply.outer(self.x_nodes, lam))
@@ -187,8 +195,10 @@ class StaticContact:
         patch = structure.patch
         tire = structure.tire
         zero = np.zeros(structure.basis.m.size)
-        d = patch.weights @ prescribed_displacement(tire, contact.static_depth, patch.theta)
-        g = patch.weights @ (-1.0 / np.cos(patch.theta))
+        even = patch.parity == 0          # d is even in theta: odd moments vanish exactly
+        d = np.where(even, patch.weights @ prescribed_displacement(
+            tire, contact.static_depth, patch.theta), 0.0)
+        g = np.where(even, patch.weights @ (-1.0 / np.cos(patch.theta)), 0.0)
         field = structure.static_response(zero, d)
         unit = structure.static_response(zero, g)
         lam = structure.contact_forces(zero, d)

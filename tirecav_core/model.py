@@ -76,7 +76,7 @@ class TireModel:
 
 
 def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
-                wheel_angle_rad: float = 0.0) -> TireModel:
+                wheel_angle_rad: float = 0.0, prune: bool = True) -> TireModel:
     """
     Assemble the coupled model.
 
@@ -88,6 +88,10 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         ``free`` or ``deformed``.
     wheel_angle_rad : float
         Wheel angle [rad] for rotating contributions (secondary cavities).
+    prune : bool
+        Drop the states that no input reaches or no output reads
+        (:meth:`AssembledSystem.pruned`; the FRF is unchanged). False keeps every state,
+        for responses at other points of the shell.
 
     Returns
     -------
@@ -156,6 +160,8 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
 
     _add_residual_modes(builder, structure, acc_loads, tire.loss_factor)
     system = builder.build()
+    if prune:
+        system = system.pruned()
     return TireModel(config=config, case=case, wheel_angle_rad=float(wheel_angle_rad),
                      system=system, structure=structure, cavity=cavity, contact=contact,
                      preload=preload)

@@ -181,11 +181,11 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        'Angle of the point force from the contact-patch centre, about +y',
        low=-360.0, high=360.0),
     # Mode sets.
-    _p('model.structure_fmax_hz', 'float', 1200.0, 'Hz',
+    _p('model.structure_fmax_hz', 'float', 1800.0, 'Hz',
        'Keep shell modes below this frequency', high=20000.0, **_POS),
     _p('model.max_axial_order', 'int', 9, '-', 'Largest axial order m of shell modes',
        low=1, high=200),
-    _p('model.max_circ_order', 'int', 20, '-',
+    _p('model.max_circ_order', 'int', 45, '-',
        'Largest circumferential order n of shell modes', low=1, high=200),
     _p('model.residual_axial_order', 'int', 2000, '-',
        'Axial orders summed for the static (residual-flexibility) correction',
@@ -529,9 +529,9 @@ class ModelParameters:
 
     """
 
-    structure_fmax_hz: float = 1200.0
+    structure_fmax_hz: float = 1800.0
     max_axial_order: int = 9
-    max_circ_order: int = 20
+    max_circ_order: int = 45
     residual_axial_order: int = 2000
     cavity_fmax_hz: float = 1500.0
     cavity_max_circ_order: int = 12

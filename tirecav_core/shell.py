@@ -8,9 +8,10 @@ w outward; family ``sin`` rotated by a quarter wave) the frequency equation is t
 symmetric Donnell-Mushtari matrix of Leissa, *Vibration of Shells*, NASA SP-288 (1973),
 eq. 2.18 with shear-diaphragm ends (model-notes item 1, replacing the seed's 2.2/2.4)::
 
-    [[lam^2 + (1-nu) n^2/2, -(1+nu) lam n/2,         -nu lam            ],
-     [-(1+nu) lam n/2,       (1-nu) lam^2/2 + n^2,    n                 ],
-     [-nu lam,               n,                       1 + k (lam^2+n^2)^2]] {U,V,W} = Omega^2 {U,V,W}
+    [[lam^2 + (1-nu) n^2/2,  -(1+nu) lam n/2,       -nu lam             ],
+     [-(1+nu) lam n/2,        (1-nu) lam^2/2 + n^2,  n                   ],
+     [-nu lam,                n,                     1 + k (lam^2+n^2)^2 ]] {U, V, W}
+    = Omega^2 {U, V, W}
 
 with ``lam = m pi a / L_T``, ``k = h^2 / (12 a^2)`` and
 ``Omega^2 = rho (1 - nu^2) a^2 omega^2 / E``. Its three eigenvalues per (m, n) are the

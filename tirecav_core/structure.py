@@ -90,20 +90,36 @@ class Structure:
         self.G = patch.constraint_matrix(self.basis)              # (n_c, N_basis)
         flex = (self.G / self.k) @ self.G.T
         self._flex_cho = linalg.cho_factor(flex)
+        # The patch is symmetric about theta = 0: even pressure functions meet only the
+        # cos family, odd ones only the sin family, so each family is held separately
+        # and the fixed-interface modes keep their symmetry exactly.
         G_ret = self.G[:, self.retained_index]
-        n_c = G_ret.shape[0]
-        if n_c >= self.retained_index.size:
-            raise TirecavError(
-                f'{n_c} patch pressure functions need more than '
-                f'{self.retained_index.size} retained '
-                'shell modes: raise model.structure_fmax_hz')
-        null = linalg.null_space(G_ret)                           # (N_ret, N_ret - rank)
-        k_ret = self.retained.stiffness
-        K_f = null.T @ (k_ret[:, None] * null)
-        w2, vec = linalg.eigh(K_f)                                # M = I in the null space
-        self.phi = null @ vec                                     # mass-normalised
-        self.omega = np.sqrt(np.maximum(w2, 0.0))
-        self.labels = [f's:held:{i}' for i in range(self.phi.shape[1])]
+        fam = self.retained.family
+        n_ret = self.retained_index.size
+        blocks, omegas, labels = [], [], []
+        for f, name in enumerate(('cos', 'sin')):
+            cols = np.flatnonzero(fam == f)
+            rows = np.flatnonzero(patch.parity == f)
+            if cols.size == 0:
+                continue
+            if rows.size >= cols.size:
+                raise TirecavError(
+                    f'{rows.size} patch pressure functions need more than {cols.size} '
+                    f'retained {name} shell modes: raise model.structure_fmax_hz')
+            null = linalg.null_space(G_ret[np.ix_(rows, cols)])
+            k_f = self.retained.stiffness[cols]
+            w2, vec = linalg.eigh(null.T @ (k_f[:, None] * null))     # M = I
+            block = np.zeros((n_ret, vec.shape[1]))
+            block[cols] = null @ vec                                   # mass-normalised
+            blocks.append(block)
+            omegas.append(np.sqrt(np.maximum(w2, 0.0)))
+            labels += [f's:held:{name}:{i}' for i in range(vec.shape[1])]
+        phi = np.hstack(blocks)
+        omega = np.concatenate(omegas)
+        order = np.argsort(omega, kind='stable')
+        self.phi = phi[:, order]
+        self.omega = omega[order]
+        self.labels = [labels[i] for i in order]
 
     @property
     def n_dynamic(self) -> int:
