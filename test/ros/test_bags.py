@@ -370,3 +370,26 @@ def test_writer_leaves_nothing_on_error(tmp_path):
     Path(target).mkdir()
     with pytest.raises(InputError, match='exists already'):
         bags.write_input_bag(str(target), [0, 1], [0.0, 0.0])
+
+
+def test_import_csv_writes_bag_and_rejects_bad_rows(tmp_path, capsys):
+    """`tirecav import-csv`: a good file gives a bag; a bad row exits 2 naming its line."""
+    good = tmp_path / 'good.csv'
+    good.write_text('distance_m,z_mm\n0,0.5\n1,1.5\n2,-0.5\n', encoding='utf-8')
+    out = tmp_path / 'good'
+    assert main(['import-csv', str(good), '--out', str(out), '--speed-kmh', '36',
+                 '--elevation-unit', 'mm']) == 0
+    inp = bags.read_inputs(str(out))
+    # 1 m at 10 m/s: 0.1 s steps, exact in integer nanoseconds; mm -> m is exact here.
+    np.testing.assert_array_equal(inp.stamp_ns, [0, 100_000_000, 200_000_000])
+    np.testing.assert_allclose(inp.road, [5e-4, 1.5e-3, -5e-4], rtol=1e-15)
+    r_e = rolling_radius(0.318, 0.01)
+    np.testing.assert_allclose(inp.wheel_angle, [0.0, 1.0 / r_e, 2.0 / r_e], rtol=1e-15)
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('0,0\n1,0\n# note\n2;0\n', encoding='utf-8')
+    capsys.readouterr()
+    assert main(['import-csv', str(bad), '--out', str(tmp_path / 'bad'),
+                 '--speed-kmh', '36']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'line 4' in err[0]
+    assert not (tmp_path / 'bad').exists()

@@ -61,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
     sim = Simulator(config, case=args.case)
     res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle)
     t2 = time.perf_counter()
-    status = np.asarray(res.status)
+    # Status names ('ok', 'rejected_stamp', ...); BatchResult stores indices.
+    names = res.status_names() if hasattr(res, 'status_names') else res.status
+    status = np.asarray(names).astype(str)
     wrench = np.asarray(res.wrench, dtype=float)
     if wrench.shape != (inputs.road.size, 6) or status.shape != (inputs.road.size,):
         raise InputError(f'simulator returned wrench {wrench.shape} and status '
