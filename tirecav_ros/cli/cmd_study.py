@@ -1,0 +1,156 @@
+"""
+``tirecav study``: design studies of the cavity-resonance controls (seed Chapter 4).
+
+``tirecav study {length,radius,open-area,angle,damping} --out DIR`` writes, for the
+chosen case, ``DIR/<study>_<case>.png`` (|F_z| and |M_x| against frequency for every
+setting and the no-control baseline, plus the cavity-peak reduction per setting),
+``DIR/<study>_<case>.csv`` (the magnitudes) and ``DIR/<study>_<case>.json`` (the summary:
+f_010, the cavity peak of each setting, its reduction in dB, the split frequencies, the
+optimum length). The figures of merit are defined in ``tirecav_core/studies.py``.
+"""
+
+import argparse
+import os
+
+import numpy as np
+
+from tirecav_core.errors import ParameterError
+from tirecav_ros.cli.common import add_config_args, load_config, pyplot, write_csv, write_json
+
+#: Largest number of curves drawn in the PNG (the CSV holds every setting).
+MAX_PLOTTED = 9
+
+
+def register(subparsers) -> None:
+    """Add the ``study`` subcommand."""
+    from tirecav_core.studies import STUDIES
+    p = subparsers.add_parser('study', help='control design studies (seed Figs. 4.4-4.31)')
+    p.add_argument('study', choices=STUDIES)
+    add_config_args(p)
+    p.add_argument('--case', choices=('free', 'deformed'), default='free')
+    p.add_argument('--fmin', type=float, default=1.0, metavar='HZ')
+    p.add_argument('--fmax', type=float, default=400.0, metavar='HZ')
+    p.add_argument('--df', type=float, default=0.2, metavar='HZ')
+    p.add_argument('--values', metavar='LIST',
+                   help='settings, comma separated (angle pairs as 0/90,45/135); '
+                   "default: the seed's")
+    p.add_argument('--tuned', action='store_true',
+                   help='radius study: tune each tube to the baseline cavity peak')
+    p.add_argument('--out', required=True, metavar='DIR', help='output directory')
+    p.set_defaults(func=run)
+
+
+def frequency_grid(fmin: float, fmax: float, df: float) -> np.ndarray:
+    """Return the frequency grid fmin, fmin + df, ... <= fmax [Hz], validated."""
+    for name, value in (('--fmin', fmin), ('--fmax', fmax), ('--df', df)):
+        if not np.isfinite(value) or value <= 0:
+            raise ParameterError(name, f'expected a positive frequency [Hz], got {value}')
+    if fmax <= fmin:
+        raise ParameterError('--fmax', f'must exceed --fmin ({fmin}), got {fmax}')
+    n = int(np.floor((fmax - fmin) / df + 1e-9)) + 1
+    if n < 3 or n > 200000:
+        raise ParameterError('--df', f'{n} frequencies requested; expected 3 to 200000')
+    return fmin + df * np.arange(n)
+
+
+def parse_values(study: str, text):
+    """Return the settings given by ``--values`` (None when absent)."""
+    if text is None:
+        return None
+    items = [t.strip() for t in text.split(',') if t.strip()]
+    if not items:
+        raise ParameterError('--values', 'expected at least one setting')
+    try:
+        if study == 'angle':
+            return [tuple(float(a) for a in item.split('/')) for item in items]
+        return [float(item) for item in items]
+    except ValueError:
+        raise ParameterError('--values', f'expected numbers (angle pairs as 0/90), got '
+                             f'{text!r}') from None
+
+
+def _magnitude_columns(result) -> dict:
+    cols = {'freq_hz': result.freq_hz, 'baseline_fz_abs': np.abs(result.baseline.fz),
+            'baseline_mx_abs': np.abs(result.baseline.mx)}
+    for c in result.curves:
+        key = c.label.replace(' ', '')
+        cols[f'{key}_fz_abs'] = np.abs(c.fz)
+        cols[f'{key}_mx_abs'] = np.abs(c.mx)
+    return cols
+
+
+def plot(path: str, result, summary: dict) -> None:
+    """Write the PNG: |F_z|, |M_x| against frequency, and the reduction per setting."""
+    plt = pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 10))
+    n = len(result.curves)
+    shown = sorted(set(np.linspace(0, n - 1, min(n, MAX_PLOTTED)).round().astype(int))
+                   | {int(np.argmax(result.reductions_db()))})
+    unit = summary['fz_unit']
+    f = result.freq_hz
+    for ax, key, label in ((axes[0], 'fz', f'|F_z| [{unit}]'),
+                           (axes[1], 'mx', f'|M_x| [{summary["mx_unit"]}]')):
+        ax.semilogy(f, np.abs(getattr(result.baseline, key)), 'k', lw=1.5,
+                    label='no control')
+        for i in shown:
+            c = result.curves[i]
+            ax.semilogy(f, np.abs(getattr(c, key)), lw=0.9, label=c.label)
+        lo, hi = summary['window_hz']
+        ax.axvspan(lo, hi, color='0.9', zorder=0)
+        ax.set_ylabel(label)
+        ax.set_xlabel('frequency [Hz]')
+        ax.grid(True, which='both', alpha=0.3)
+        ax.legend(loc='upper left', fontsize=7, ncol=2)
+    axes[0].set_title(f'{result.name} study, {result.case} tire: spindle response; '
+                      f'f_010 = {result.f010_hz:.1f} Hz')
+    red = result.reductions_db()
+    x = np.arange(n)
+    axes[2].plot(x, red, 'o-')
+    axes[2].set_xticks(x[::max(1, n // 10)])
+    axes[2].set_xticklabels([result.curves[i].label for i in x[::max(1, n // 10)]],
+                            rotation=30, fontsize=7)
+    axes[2].set_ylabel('cavity-peak reduction [dB]')
+    axes[2].grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the study and write the PNG, CSV and JSON."""
+    from tirecav_core.studies import run_study
+    config = load_config(args)
+    freq = frequency_grid(args.fmin, args.fmax, args.df)
+    values = parse_values(args.study, args.values)
+    if args.tuned and args.study != 'radius':
+        raise ParameterError('--tuned', 'applies to the radius study only')
+    result = run_study(args.study, config, args.case, freq, values, tuned=args.tuned)
+    summary = result.summary()
+    stem = os.path.join(args.out, f'{args.study}_{args.case}')
+    write_json(summary, stem + '.json')
+    write_csv(stem + '.csv', _magnitude_columns(result))
+    plot(stem + '.png', result, summary)
+    b = summary['baseline']
+    print(f'{args.study} study, {args.case} tire: f_010 = {summary["f010_hz"]:.2f} Hz, '
+          f'baseline cavity peak |F_z| = {b["peak_fz"]:.4g} {summary["fz_unit"]} at '
+          f'{b["peak_hz"]:.2f} Hz')
+    for s in summary['settings']:
+        split = s['split_hz']
+        text = (f'  {s["label"]:>16}: peak {s["peak_fz"]:.4g} at {s["peak_hz"]:.2f} Hz, '
+                f'reduction {s["reduction_db"]:.2f} dB (M_x {s["mx_reduction_db"]:.2f} dB)')
+        if split:
+            text += f', split {split[0]:.2f} / {split[1]:.2f} Hz'
+        if s['structural_change_db'] is not None:
+            text += f', structural peaks {s["structural_change_db"]:+.3f} dB'
+        if 'time_domain_peak_change_db' in s:
+            text += (f', constant-resistance peak {s["time_domain_peak_change_db"]:+.3f} dB'
+                     f' (max {s["time_domain_max_change_db"]:.3f} dB in the window)')
+        print(text)
+    if 'optimum' in summary:
+        o = summary['optimum']
+        l_qw = summary['quarter_wave_length_m']
+        print(f'  optimum length {o["value"]:.4f} m ({o["reduction_db"]:.2f} dB); '
+              f'c / (4 f_010) = {l_qw:.4f} m; difference '
+              f'{100.0 * (o["value"] / l_qw - 1.0):+.2f} %')
+    print(f'wrote {stem}.png, .csv, .json')
+    return 0
