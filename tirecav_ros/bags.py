@@ -116,6 +116,8 @@ def _fixed_records(stamp_ns: NDArray, frame_id: str, body: bytes,
     template[4 + start:4 + start + len(body)] = body
     rows = np.empty((n, length), dtype=np.uint8)
     rows[:] = np.frombuffer(bytes(template), dtype=np.uint8)
+    if n == 0:
+        return rows
     sec, nsec = _split_stamps(stamp_ns)
     rows[:, 4:8] = sec.view(np.uint8).reshape(n, 4)
     rows[:, 8:12] = nsec.view(np.uint8).reshape(n, 4)
@@ -335,7 +337,7 @@ def decode_records(msgtype: str, rows: NDArray, joint: str = 'wheel_joint',
         Rows decoded by rosbags' per-message path.
 
     """
-    rows = np.ascontiguousarray(rows, dtype=np.uint8)
+    rows = np.asarray(rows, dtype=np.uint8)
     n = rows.shape[0]
     width = 6 if msgtype == WRENCH_STAMPED else 1
     stamps = np.zeros(n, dtype=np.int64)
@@ -347,7 +349,7 @@ def decode_records(msgtype: str, rows: NDArray, joint: str = 'wheel_joint',
             ok = np.ones(n, dtype=bool)
             for a, b in lay.same:
                 ok &= np.all(rows[:, a:b] == rows[0, a:b], axis=1)
-            good = rows[ok]
+            good = rows if ok.all() else rows[ok]
             sec = good[:, 4:8].copy().view('<i4').ravel().astype(np.int64)
             nsec = good[:, 8:12].copy().view('<u4').ravel().astype(np.int64)
             stamps[ok] = sec * NS_PER_S + nsec
@@ -374,40 +376,79 @@ def decode_records(msgtype: str, rows: NDArray, joint: str = 'wheel_joint',
 # --------------------------------------------------------------------------------------
 
 
-def _ragged_gather(src: NDArray, start: NDArray, length: NDArray) -> NDArray:
-    """Concatenate ``src[start[i]:start[i] + length[i]]`` for all i, vectorized."""
-    length = np.asarray(length, dtype=np.int64)
-    total = int(length.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.uint8)
-    excl = np.cumsum(length) - length
-    idx = np.repeat(np.asarray(start, dtype=np.int64) - excl, length)
-    idx += np.arange(total, dtype=np.int64)
-    return src[idx]
+def _spacing(start: NDArray) -> Optional[int]:
+    """Return the common step of an arithmetic progression of offsets, else None."""
+    if start.size < 2:
+        return 0
+    d = np.diff(start)
+    step = int(d[0])
+    return step if step > 0 and np.all(d == step) else None
 
 
-def _mcap_records(cids: NDArray, log_ns: NDArray, payload: NDArray,
+def _take(src: NDArray, start: NDArray, length: int) -> NDArray:
+    """Rows ``src[start[i]:start[i] + length]``: a strided view when evenly spaced."""
+    step = _spacing(start)
+    if step is not None and step >= length and start.size:
+        first = int(start[0])
+        if first + step * (start.size - 1) + length <= src.size:
+            return np.lib.stride_tricks.as_strided(
+                src[first:], shape=(start.size, length), strides=(max(step, 1), 1),
+                writeable=False)
+    return src[np.asarray(start, dtype=np.int64)[:, None] + np.arange(length)]
+
+
+def _place(out: NDArray, dest: NDArray, rows: NDArray) -> None:
+    """Write ``rows[i]`` to ``out[dest[i]:]``: a strided copy when evenly spaced."""
+    m, width = rows.shape
+    step = _spacing(dest)
+    if step is not None and step >= width and m:
+        first = int(dest[0])
+        np.lib.stride_tricks.as_strided(out[first:], shape=(m, width),
+                                        strides=(max(step, 1), 1))[:] = rows
+    else:
+        out[dest[:, None] + np.arange(width)] = rows
+
+
+_RECORD = np.dtype([('op', 'u1'), ('len', '<u8'), ('ch', '<u2'), ('seq', '<u4'),
+                    ('log', '<u8'), ('pub', '<u8')])
+
+
+def _records_view(buf: NDArray, offs: NDArray) -> NDArray:
+    """MCAP Message record headers at ``offs`` in ``buf``, as a structured array."""
+    step = _spacing(offs)
+    if step is not None and step >= _MCAP_HEADER and offs.size:
+        return np.ndarray(shape=(offs.size,), dtype=_RECORD, buffer=buf,
+                          offset=int(offs[0]), strides=(step,))
+    raw = np.ascontiguousarray(buf[offs[:, None] + np.arange(_MCAP_HEADER)])
+    return raw.view(_RECORD).ravel()
+
+
+def _mcap_records(cids: NDArray, log_ns: NDArray, src: NDArray, start: NDArray,
                   plen: NDArray) -> NDArray:
-    """Build MCAP Message records (opcode 0x05) for concatenated payloads."""
+    """
+    Build MCAP Message records (opcode 0x05); payload i is ``src[start[i]:][:plen[i]]``.
+
+    Records are assembled per payload length (one per topic, normally) with strided
+    copies, so the cost is that of copying the bytes once.
+    """
     n = cids.size
-    hdr = np.zeros(n, dtype=np.dtype([('op', 'u1'), ('len', '<u8'), ('ch', '<u2'),
-                                      ('seq', '<u4'), ('log', '<u8'), ('pub', '<u8')]))
+    hdr = np.zeros(n, dtype=_RECORD)
     hdr['op'] = 5
     hdr['len'] = 22 + plen
     hdr['ch'] = cids
     hdr['log'] = log_ns
     hdr['pub'] = log_ns
-    hbytes = hdr.view(np.uint8)
-    src = np.concatenate([hbytes, payload])
-    # Interleave: each record is its 31 header bytes then its payload.
-    starts = np.empty(2 * n, dtype=np.int64)
-    lens = np.empty(2 * n, dtype=np.int64)
-    starts[0::2] = np.arange(n, dtype=np.int64) * _MCAP_HEADER
-    lens[0::2] = _MCAP_HEADER
-    pexcl = np.cumsum(plen) - plen
-    starts[1::2] = hbytes.size + pexcl
-    lens[1::2] = plen
-    return _ragged_gather(src, starts, lens)
+    hbytes = hdr.view(np.uint8).reshape(n, _MCAP_HEADER)
+    size = _MCAP_HEADER + plen
+    dest = np.cumsum(size) - size
+    out = np.empty(int(size.sum()), dtype=np.uint8)
+    for length in np.unique(plen):
+        sel = np.flatnonzero(plen == length)
+        full = np.empty((sel.size, _MCAP_HEADER + int(length)), dtype=np.uint8)
+        full[:, :_MCAP_HEADER] = hbytes[sel]
+        full[:, _MCAP_HEADER:] = _take(src, start[sel], int(length))
+        _place(out, dest[sel], full)
+    return out
 
 
 def _bulk_writer_class():
@@ -428,16 +469,16 @@ def _bulk_writer_class():
         def write(self, connection, timestamp: int, data) -> None:
             payload = np.frombuffer(bytes(data), dtype=np.uint8)
             self.write_block(np.array([connection.id]), np.array([timestamp]), payload,
-                             np.array([payload.size]))
+                             np.array([0]), np.array([payload.size]))
 
-        def write_block(self, cids: NDArray, log_ns: NDArray, payload: NDArray,
-                        plen: NDArray) -> None:
-            """Write messages given as channel ids, log times and payloads."""
+        def write_block(self, cids: NDArray, log_ns: NDArray, src: NDArray,
+                        start: NDArray, plen: NDArray) -> None:
+            """Write messages: channel ids, log times, payloads ``src[start:][:plen]``."""
             cids = np.asarray(cids, dtype=np.int64)
             log_ns = np.asarray(log_ns, dtype=np.int64)
+            start = np.asarray(start, dtype=np.int64)
             plen = np.asarray(plen, dtype=np.int64)
             size = _MCAP_HEADER + plen
-            pstart = np.cumsum(plen) - plen
             i = 0
             n = cids.size
             while i < n:
@@ -447,9 +488,7 @@ def _bulk_writer_class():
                 j = int(np.searchsorted(ends, _CHUNK_LIMIT, side='right'))
                 stop = min(n, i + j + 1)
                 sl = slice(i, stop)
-                recs = _mcap_records(cids[sl], log_ns[sl],
-                                     payload[pstart[i]:pstart[stop - 1] + plen[stop - 1]],
-                                     plen[sl])
+                recs = _mcap_records(cids[sl], log_ns[sl], src, start[sl], plen[sl])
                 offs = pos + np.concatenate([[0], np.cumsum(size[sl])[:-1]])
                 self.chunk.bio.write(recs.tobytes())
                 self._index.append((cids[sl], log_ns[sl], offs))
@@ -517,10 +556,10 @@ def _bulk_writer_class():
         STORAGE_PLUGINS = {StoragePlugin.MCAP: _BulkMcapWriter}
 
         def write_block(self, connections: Sequence, conn_index: NDArray, log_ns: NDArray,
-                        payload: NDArray, plen: NDArray) -> None:
+                        src: NDArray, start: NDArray, plen: NDArray) -> None:
             """Write messages; ``conn_index`` selects from ``connections``."""
             ids = np.array([c.id for c in connections], dtype=np.int64)[conn_index]
-            self.storage.write_block(ids, log_ns, payload, plen)
+            self.storage.write_block(ids, log_ns, src, start, plen)
             for k, cnt in zip(*np.unique(conn_index, return_counts=True)):
                 self.counts[connections[int(k)].id] += int(cnt)
             if len(log_ns):
@@ -582,16 +621,21 @@ class BagWriter:
         """Write fixed-size records of one topic at the given log times [ns]."""
         k = [t for t, _ in self._topics].index(topic)
         rows = np.ascontiguousarray(rows, dtype=np.uint8)
-        n = rows.shape[0]
+        n, width = rows.shape
         self._writer.write_block(self.connections, np.full(n, k), np.asarray(log_ns),
-                                 rows.ravel(), np.full(n, rows.shape[1]))
+                                 rows.ravel(), np.arange(n, dtype=np.int64) * width,
+                                 np.full(n, width))
         self.counts[topic] += n
 
-    def write_mixed(self, topic_index: NDArray, log_ns: NDArray, payload: NDArray,
-                    plen: NDArray) -> None:
-        """Write messages of several topics (index into ``topics``) in the given order."""
+    def write_mixed(self, topic_index: NDArray, log_ns: NDArray, src: NDArray,
+                    start: NDArray, plen: NDArray) -> None:
+        """
+        Write messages of several topics in the given order.
+
+        ``topic_index`` indexes ``topics``; message i is ``src[start[i]:][:plen[i]]``.
+        """
         self._writer.write_block(self.connections, np.asarray(topic_index), log_ns,
-                                 payload, plen)
+                                 src, start, plen)
         for k, cnt in zip(*np.unique(topic_index, return_counts=True)):
             self.counts[self._topics[int(k)][0]] += int(cnt)
 
@@ -734,8 +778,9 @@ def _write_interleaved(bag: BagWriter, log_ns: NDArray, parts: List[NDArray],
         hi = min(n, lo + block)
         m = hi - lo
         payload = np.concatenate([p[lo:hi] for p in parts], axis=1).ravel()
+        plen = np.tile(widths, m)
         bag.write_mixed(np.tile(np.arange(k), m), np.repeat(log_ns[lo:hi], k), payload,
-                        np.tile(widths, m))
+                        np.cumsum(plen) - plen, plen)
 
 
 # --------------------------------------------------------------------------------------
@@ -910,35 +955,38 @@ class BagReader:
                     pairs = np.frombuffer(_read_exact(bio, size), dtype='<u8').reshape(-1, 2)
                     parts.append((cid, pairs[:, 0].astype(np.int64),
                                   pairs[:, 1].astype(np.int64)))
-                cid_all = np.concatenate([np.full(p[1].size, p[0]) for p in parts])
-                ts_all = np.concatenate([p[1] for p in parts])
-                off_all = np.concatenate([p[2] for p in parts])
-                if off_all.size and (off_all.max() + _MCAP_HEADER > buf.size
-                                     or off_all.min() < 0):
-                    raise InputError(f'{self.path}: MCAP index points outside its chunk')
-                # Bag order in a chunk: by log time, then by position (rosbags' order).
-                perm = np.lexsort((off_all, ts_all))
-                cid_all, ts_all, off_all = cid_all[perm], ts_all[perm], off_all[perm]
-                head = buf[off_all[:, None] + np.arange(_MCAP_HEADER)]
-                rec = np.ascontiguousarray(head).view(np.dtype(
-                    [('op', 'u1'), ('len', '<u8'), ('ch', '<u2'), ('seq', '<u4'),
-                     ('log', '<u8'), ('pub', '<u8')])).ravel()
-                if (np.any(rec['op'] != 5) or np.any(rec['ch'] != cid_all)
-                        or np.any(rec['log'].astype(np.int64) != ts_all)
-                        or np.any(rec['len'] < 22)
-                        or np.any(off_all + 9 + rec['len'].astype(np.int64) > buf.size)):
-                    raise InputError(f'{self.path}: corrupt MCAP chunk (index and records '
-                                     'disagree)')
-                order = counter + np.arange(ts_all.size, dtype=np.int64)
-                counter += ts_all.size
                 block = {}
-                for cid in ids:
-                    sel = cid_all == cid
+                lens = []
+                for cid, ts, offs in parts:
+                    if offs.size and (offs.max() + _MCAP_HEADER > buf.size or offs.min() < 0):
+                        raise InputError(f'{self.path}: MCAP index points outside its chunk')
+                    rec = _records_view(buf, offs)
+                    length = rec['len'].astype(np.int64)
+                    if (np.any(rec['op'] != 5) or np.any(rec['ch'] != cid)
+                            or np.any(rec['log'].astype(np.int64) != ts)
+                            or np.any(length < 22) or np.any(offs + 9 + length > buf.size)):
+                        raise InputError(f'{self.path}: corrupt MCAP chunk (index and '
+                                         'records disagree)')
+                    lens.append(length)
+                # Bag order in a chunk: by log time, then by position (rosbags' order).
+                off_all = np.concatenate([p[2] for p in parts])
+                ts_all = np.concatenate([p[1] for p in parts])
+                perm = np.argsort(off_all, kind='stable')
+                if np.any(np.diff(ts_all[perm]) < 0):
+                    perm = np.lexsort((off_all, ts_all))
+                order = np.empty(off_all.size, dtype=np.int64)
+                order[perm] = counter + np.arange(off_all.size, dtype=np.int64)
+                counter += off_all.size
+                k = 0
+                for (cid, ts, offs), length in zip(parts, lens):
                     conn = wanted[cid]
-                    block[conn.topic] = RawBlock(
-                        conn.topic, conn.msgtype, ts_all[sel], order[sel], buf,
-                        off_all[sel] + _MCAP_HEADER,
-                        rec['len'][sel].astype(np.int64) - 22)
+                    sub = order[k:k + ts.size]
+                    k += ts.size
+                    srt = np.argsort(sub, kind='stable') if np.any(np.diff(sub) < 0) else None
+                    if srt is not None:
+                        ts, offs, length, sub = ts[srt], offs[srt], length[srt], sub[srt]
+                    block[conn.topic] = RawBlock(conn.topic, conn.msgtype, ts, sub, buf,
+                                                 offs + _MCAP_HEADER, length - 22)
                 yield block
 
     def _generic_blocks(self, topics: Sequence[str], block: int = 50000) -> Iterator[dict]:
@@ -989,8 +1037,7 @@ def block_rows(block: RawBlock) -> Iterator[Tuple[NDArray, NDArray]]:
     lengths = block.length
     for length in np.unique(lengths):
         sel = np.flatnonzero(lengths == length)
-        rows = block.data[block.start[sel][:, None] + np.arange(int(length))]
-        yield sel, rows
+        yield sel, _take(block.data, block.start[sel], int(length))
 
 
 # ---------------------------------------------------------------------- replay inputs
@@ -1236,8 +1283,8 @@ def _write_merged(out: BagWriter, parts: list, kw: int, worder: NDArray, wlog: N
     perm = np.argsort(np.concatenate(keys), kind='stable')
     start = np.concatenate(starts)[perm]
     length = np.concatenate(lens)[perm]
-    payload = _ragged_gather(src, start, length)
-    out.write_mixed(np.concatenate(index)[perm], np.concatenate(logs)[perm], payload, length)
+    out.write_mixed(np.concatenate(index)[perm], np.concatenate(logs)[perm], src, start,
+                    length)
 
 
 def read_wrenches(path: str) -> Tuple[NDArray, NDArray, NDArray]:
