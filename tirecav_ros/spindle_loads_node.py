@@ -29,6 +29,7 @@ The bad-input rules are in docs/node.md.
 from __future__ import annotations
 
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 import math
 import sys
 import threading
@@ -296,6 +297,10 @@ class SpindleLoadsNode(Node):
     ----------
     node_name : str
         Node name (default ``spindle_loads``, the section name of the parameters file).
+    simulator : tirecav_core.simulation.Simulator, optional
+        A simulator built from exactly the node's parameters, to reuse its precomputed
+        variants (in-process tools and tests); it is reset and set to the configured
+        controls. Default: the node builds its own.
     **kwargs
         Passed to :class:`rclpy.node.Node` (``namespace``, ``context``,
         ``parameter_overrides``, ``cli_args``, ...).
@@ -308,17 +313,18 @@ class SpindleLoadsNode(Node):
 
     """
 
-    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+    def __init__(self, node_name: str = NODE_NAME, simulator: Any = None,
+                 **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
         self._sim = None
         try:
-            self._setup()
+            self._setup(simulator)
         except BaseException:
             self.destroy_node()
             raise
 
-    def _setup(self) -> None:
+    def _setup(self, simulator: Any) -> None:
         """Declare parameters, build the simulator, create the topics."""
         self._check_unknown_overrides()
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -339,11 +345,23 @@ class SpindleLoadsNode(Node):
                             'joint_messages': 0, 'joint_rejected_nonfinite': 0,
                             'joint_missing': 0}
 
-        from tirecav_core.simulation import Simulator
         started = time.perf_counter()
-        self._sim = Simulator(config, case='deformed')
+        if simulator is None:
+            from tirecav_core.simulation import Simulator
+            simulator = Simulator(config, case='deformed')
+        else:
+            theirs = getattr(simulator, 'config', None) or getattr(simulator, '_config', None)
+            if theirs != config:
+                raise ParameterError('simulator', 'was built from other parameters than '
+                                     "the node's")
+            simulator.reset()
+            simulator.set_controls({k: values[k] for k in RUNTIME_PARAMETERS})
+        self._sim = simulator
         self.build_time_s = time.perf_counter() - started
         self._preload = np.asarray(self._sim.preload, dtype=float)
+        self._requested = dict(self._sim.controls)
+        self._controls_pending = 0
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='tirecav-controls')
 
         self._wrench_pub = self.create_publisher(WrenchStamped, 'spindle_wrench',
                                                  stream_qos(depth))
@@ -401,7 +419,15 @@ class SpindleLoadsNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: List[Parameter]) -> None:
-        """Post-set callback: hand accepted run-time changes to the simulator."""
+        """
+        Post-set callback: hand accepted run-time changes to the simulator.
+
+        A change whose variants exist already applies at once (from the next road
+        sample). A new acoustic loss factor first needs its variants assembled, which
+        takes seconds: that runs on a worker thread while the stream goes on with the
+        old controls, and the change applies from the first sample after it is ready.
+        Later changes queue behind it, so changes always apply in order.
+        """
         if self._sim is None:
             return
         changes = {p.name: REGISTRY[p.name].validate(plain_value(p.value))
@@ -409,12 +435,45 @@ class SpindleLoadsNode(Node):
         if not changes:
             return
         with self._lock:
-            try:
-                self._sim.set_controls(changes)
-            except TirecavError as exc:
-                self.get_logger().error(f'controls not applied: {exc}')
+            self._requested.update(changes)
+            loss = None
+            if self._requested['controls.acoustic_damping.enabled']:
+                loss = self._requested['controls.acoustic_damping.loss_factor']
+                if loss in {k[3] for k in self._sim.variants if k[2]}:
+                    loss = None
+            if loss is None and self._controls_pending == 0:
+                self._set_controls(changes)
                 return
+            self._controls_pending += 1
+        self.get_logger().info(f'preparing controls {changes} (applied when ready)')
+        self._worker.submit(self._apply_later, changes, loss)
+
+    def _set_controls(self, changes: Dict[str, Any]) -> None:
+        """Apply controls now (the caller holds the lock)."""
+        try:
+            self._sim.set_controls(changes)
+        except TirecavError as exc:
+            self.get_logger().error(f'controls not applied: {exc}')
+            return
         self.get_logger().info(f'controls now {self._controls_text()}')
+
+    def _apply_later(self, changes: Dict[str, Any], loss: Optional[float]) -> None:
+        """Worker thread: assemble the variants of ``loss``, then apply ``changes``."""
+        try:
+            if loss is not None:
+                self._sim.prepare_loss_factor(loss)
+            with self._lock:
+                self._set_controls(changes)
+        except TirecavError as exc:
+            self.get_logger().error(f'controls not applied: {exc}')
+        finally:
+            with self._lock:
+                self._controls_pending -= 1
+
+    @property
+    def controls_pending(self) -> int:
+        """Return the number of control changes accepted but not applied yet."""
+        return self._controls_pending
 
     def _controls_text(self) -> str:
         return ', '.join(f'{k}={_text(v)}' for k, v in self.controls.items())
@@ -433,6 +492,13 @@ class SpindleLoadsNode(Node):
     def config(self) -> ModelConfig:
         """Return the configuration the simulator was built from."""
         return self._config
+
+    def destroy_node(self) -> None:
+        """Stop the control worker (a running assembly finishes), then destroy the node."""
+        worker = getattr(self, '_worker', None)
+        if worker is not None:
+            worker.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
 
     # ---------------------------------------------------------------- inputs
 
@@ -545,6 +611,7 @@ class SpindleLoadsNode(Node):
         ]
         items += list(self.side_counts.items())
         items += [(f'active.{k}', v) for k, v in self.controls.items()]
+        items.append(('controls_pending', self._controls_pending))
         items += [(f'preload.{k}', float(v))
                   for k, v in zip(('fx', 'fy', 'fz', 'mx', 'my', 'mz'), self._preload)]
         items.append(('model_build_s', self.build_time_s))

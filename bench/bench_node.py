@@ -1,0 +1,254 @@
+"""
+Benchmark of the spindle-loads node: latency, CPU, drops and start-up at 1 kHz input.
+
+``.venv/bin/python bench/bench_node.py [--duration 60] [--rate 1000]``
+
+Two processes answer the same road stream side by side: the node
+(``python -m tirecav_ros.spindle_loads_node`` on config/tire_195_65R15.yaml) and a
+pass-through relay (this file with ``--relay``: a bare rclpy node that answers each
+``PointStamped`` with a ``WrenchStamped`` of the same stamp, same QoS). The driver
+publishes each sample to both at the given rate, paced on the monotonic clock, and
+measures the time from its publish call to the receipt of the answer. The node's added
+latency is its p50 minus the relay's p50 in the same run (this machine's scheduler has a
+long latency tail, so only the difference is meaningful). Also measured: CPU use of the
+node process over the stream (from /proc/<pid>/stat, in % of one core), messages lost
+(inputs without an answer, and the node's own ``suspected_drops``), and the start-up time
+from process start to its first publication (the latched preload) and to the first
+answered sample.
+
+Targets: added p50 latency < 0.3 ms, CPU < 30 % of a core, zero drops, start-up < 5 s.
+DDS stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a domain of its
+own (``ROS_DOMAIN_ID`` if set, else derived from the process id).
+"""
+
+import argparse
+import json
+import os
+import platform
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG = os.path.join(REPO, 'config', 'tire_195_65R15.yaml')
+TARGETS = {'added_p50_ms': 0.3, 'cpu_percent': 30.0, 'drops': 0, 'startup_s': 5.0}
+
+
+def relay_main() -> int:
+    """Run the pass-through relay node (``road_height`` -> ``spindle_wrench``)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+    from tirecav_ros import conversions
+    from tirecav_ros.spindle_loads_node import stream_qos
+    rclpy.init()
+    node = rclpy.create_node('relay', namespace='relay')
+    zero = np.zeros(6)
+    pub = node.create_publisher(WrenchStamped, 'spindle_wrench', stream_qos(1000))
+
+    def answer(msg: PointStamped) -> None:
+        pub.publish(conversions.wrench_to_msg(zero, msg.header.stamp, 'relay'))
+    node.create_subscription(PointStamped, 'road_height', answer, stream_qos(1000))
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def cpu_seconds(pid: int) -> float:
+    """Return user + system CPU time of process ``pid`` [s] (Linux /proc)."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def run(duration_s: float, rate_hz: float) -> dict:
+    """Run the benchmark; return the figures."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PointStamped, WrenchStamped
+    from tirecav_ros import conversions
+    from tirecav_ros.spindle_loads_node import PRELOAD_QOS, stream_qos
+
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault('ROS_HOME', os.path.join(REPO, '.ros'))
+    os.makedirs(os.environ['ROS_HOME'], exist_ok=True)
+    domain = int(os.environ.get('ROS_DOMAIN_ID') or 1 + os.getpid() % 101)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('bench_driver', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    qos = stream_qos(1000)
+    sent = {'node': {}, 'relay': {}}
+    lat = {'node': {}, 'relay': {}}
+    first = {}
+    diags = []
+
+    def receiver(name):
+        def on_wrench(msg: WrenchStamped) -> None:
+            now = time.perf_counter()
+            key = conversions.stamp_to_ns(msg.header.stamp)
+            first.setdefault(name, now)
+            if key in sent[name]:
+                lat[name][key] = now - sent[name][key]
+        return on_wrench
+
+    pubs = {'node': node.create_publisher(PointStamped, 'road_height', qos),
+            'relay': node.create_publisher(PointStamped, '/relay/road_height', qos)}
+    node.create_subscription(WrenchStamped, 'spindle_wrench', receiver('node'), qos)
+    node.create_subscription(WrenchStamped, '/relay/spindle_wrench', receiver('relay'), qos)
+    node.create_subscription(WrenchStamped, 'spindle_preload',
+                             lambda m: first.setdefault('preload', time.perf_counter()),
+                             PRELOAD_QOS)
+    node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+
+    start = time.perf_counter()
+    procs = {
+        'node': subprocess.Popen([sys.executable, '-m', 'tirecav_ros.spindle_loads_node',
+                                  '--ros-args', '--params-file', CONFIG,
+                                  '-p', 'diagnostics_period_s:=0.5'], env=env, cwd=REPO),
+        'relay': subprocess.Popen([sys.executable, os.path.abspath(__file__), '--relay'],
+                                  env=env, cwd=REPO),
+    }
+    try:
+        deadline = time.monotonic() + 60.0
+        while not (pubs['node'].get_subscription_count() and 'preload' in first
+                   and pubs['relay'].get_subscription_count()
+                   and node.count_publishers('/relay/spindle_wrench')
+                   and node.count_publishers('spindle_wrench')):
+            if time.monotonic() > deadline:
+                raise RuntimeError('node or relay did not come up within 60 s')
+            ex.spin_once(timeout_sec=0.01)
+        startup_preload = first['preload'] - start
+        # One probe sample: start-up to the first answered sample.
+        probe_ns = time.time_ns()
+        sent['node'][probe_ns] = time.perf_counter()
+        pubs['node'].publish(conversions.road_msg(probe_ns, 0.0))
+        while probe_ns not in lat['node']:
+            ex.spin_once(timeout_sec=0.01)
+        startup_answer = time.perf_counter() - start
+        lat['node'].clear()
+        sent['node'].clear()
+        t0 = time.time_ns() + 1_000_000_000
+        period = 1.0 / rate_hz
+        n = int(round(duration_s * rate_hz))
+        rng = np.random.default_rng(0)
+        z = 1e-3 * rng.standard_normal(n)          # 1 mm rms road [m]
+        cpu0, wall0 = cpu_seconds(procs['node'].pid), time.perf_counter()
+        for i in range(n):
+            due = wall0 + i * period
+            while True:
+                left = due - time.perf_counter()
+                if left <= 0:
+                    break
+                ex.spin_once(timeout_sec=min(left, 0.0002) if left > 0.0003 else 0.0)
+            stamp = t0 + int(round(i * period * 1e9))
+            msg = conversions.road_msg(stamp, z[i])
+            order = ('node', 'relay') if i % 2 == 0 else ('relay', 'node')
+            for name in order:
+                sent[name][stamp] = time.perf_counter()
+                pubs[name].publish(msg)
+        cpu1, wall1 = cpu_seconds(procs['node'].pid), time.perf_counter()
+        end = time.monotonic() + 10.0
+        while (len(lat['node']) < n or len(lat['relay']) < n) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        for p in procs.values():
+            _stop(p)
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+    def ms(values, q):
+        return float(np.percentile(np.asarray(list(values)) * 1e3, q)) if values else float('nan')
+    drops_node = n - len(lat['node'])
+    suspected = None
+    for d in diags:
+        for st in d.status:
+            if st.name.endswith('/spindle_loads'):
+                suspected = conversions.values_of(st.values).get('suspected_drops', suspected)
+    out = {
+        'machine': f'{platform.node()} {platform.machine()} {os.cpu_count()} cpus, '
+                   f'Python {platform.python_version()}',
+        'date_utc': time.strftime('%Y-%m-%d %H:%M', time.gmtime()),
+        'rate_hz': rate_hz, 'duration_s': duration_s, 'samples': n,
+        'node_p50_ms': ms(lat['node'].values(), 50), 'node_p99_ms': ms(lat['node'].values(), 99),
+        'relay_p50_ms': ms(lat['relay'].values(), 50),
+        'relay_p99_ms': ms(lat['relay'].values(), 99),
+        'cpu_percent': 100.0 * (cpu1 - cpu0) / (wall1 - wall0),
+        'stream_wall_s': wall1 - wall0,
+        'drops': drops_node, 'relay_drops': n - len(lat['relay']),
+        'suspected_drops': None if suspected is None else int(suspected),
+        'startup_first_publish_s': startup_preload,
+        'startup_first_answer_s': startup_answer,
+    }
+    out['added_p50_ms'] = out['node_p50_ms'] - out['relay_p50_ms']
+    out['added_p99_ms'] = out['node_p99_ms'] - out['relay_p99_ms']
+    return out
+
+
+def main() -> int:
+    """Parse the arguments, run the benchmark, print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--duration', type=float, default=60.0, help='stream length [s]')
+    parser.add_argument('--rate', type=float, default=1000.0, help='input rate [Hz]')
+    parser.add_argument('--json', help='also write the figures to this file')
+    parser.add_argument('--relay', action='store_true', help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.relay:
+        return relay_main()
+    r = run(args.duration, args.rate)
+    ok = {
+        'added_p50_ms': r['added_p50_ms'] < TARGETS['added_p50_ms'],
+        'cpu_percent': r['cpu_percent'] < TARGETS['cpu_percent'],
+        'drops': r['drops'] == 0 and not r['suspected_drops'],
+        'startup_s': r['startup_first_publish_s'] < TARGETS['startup_s'],
+    }
+    print(f'bench_node: {r["samples"]} samples at {r["rate_hz"]:g} Hz '
+          f'({r["stream_wall_s"]:.1f} s wall), {r["machine"]}, {r["date_utc"]} UTC')
+    print(f'  latency node  p50 {r["node_p50_ms"]:.3f} ms  p99 {r["node_p99_ms"]:.3f} ms')
+    print(f'  latency relay p50 {r["relay_p50_ms"]:.3f} ms  p99 {r["relay_p99_ms"]:.3f} ms')
+    print(f'  added latency p50 {r["added_p50_ms"]:.3f} ms (target < '
+          f'{TARGETS["added_p50_ms"]} ms: {"met" if ok["added_p50_ms"] else "MISSED"}), '
+          f'p99 {r["added_p99_ms"]:.3f} ms')
+    print(f'  node CPU {r["cpu_percent"]:.1f} % of a core (target < {TARGETS["cpu_percent"]:g} '
+          f'%: {"met" if ok["cpu_percent"] else "MISSED"})')
+    print(f'  drops {r["drops"]} (relay {r["relay_drops"]}), suspected by the node '
+          f'{r["suspected_drops"]} (target 0: {"met" if ok["drops"] else "MISSED"})')
+    print(f'  start-up to first publish {r["startup_first_publish_s"]:.2f} s (target < '
+          f'{TARGETS["startup_s"]:g} s: {"met" if ok["startup_s"] else "MISSED"}), to first '
+          f'answered sample {r["startup_first_answer_s"]:.2f} s')
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as f:
+            json.dump(r, f, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,303 @@
+"""
+Helpers of the DDS tests: one ROS domain per test, a probe node, node processes.
+
+Every test gets its own ``ROS_DOMAIN_ID`` (a per-session counter offset by the process
+id, in 1..101) and discovery limited to this machine
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), so tests never see each other's nodes nor
+anything beyond the host. Nodes run for real: either in this process, in the test's own
+rclpy ``Context``, or as a subprocess started from the console script.
+"""
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from typing import Callable, Dict, List, Optional, Sequence
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+CONFIG = os.path.join(REPO, 'config', 'tire_195_65R15.yaml')
+NODE_NAME = 'spindle_loads'
+
+#: Waits for discovery, services and streams [s]: discovery alone can take 1-3 s here.
+TIMEOUT_S = 20.0
+
+# Set before any context is initialised (rmw reads them at init).
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_HOME', os.path.join(REPO, '.ros'))
+os.makedirs(os.environ['ROS_HOME'], exist_ok=True)
+
+_DOMAIN_COUNTER = itertools.count()
+
+
+def next_domain_id() -> int:
+    """Return a ROS domain id in 1..101 not used before in this test session."""
+    return 1 + (os.getpid() * 37 + next(_DOMAIN_COUNTER)) % 101
+
+
+def node_executable() -> Optional[str]:
+    """Return the venv's ``spindle_loads_node`` console script (bin/ or lib/tirecav_ros/)."""
+    for path in (os.path.join(sys.prefix, 'bin', 'spindle_loads_node'),
+                 os.path.join(sys.prefix, 'lib', 'tirecav_ros', 'spindle_loads_node')):
+        if os.access(path, os.X_OK):
+            return path
+    return None
+
+
+def ros_env(domain_id: int, **extra: str) -> Dict[str, str]:
+    """Return the environment of a node process in ``domain_id`` (localhost only)."""
+    env = dict(os.environ)
+    env.update({'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'PYTHONUNBUFFERED': '1'})
+    env.update(extra)
+    return env
+
+
+class NodeProcess:
+    """
+    A node started as a subprocess; stopped with SIGINT (then SIGKILL) at teardown.
+
+    Parameters
+    ----------
+    argv : sequence of str
+        Command line.
+    env : dict
+        Environment.
+    log_path : str
+        File that receives standard output and error.
+
+    """
+
+    def __init__(self, argv: Sequence[str], env: Dict[str, str], log_path: str) -> None:
+        self.argv = list(argv)
+        self.log_path = log_path
+        self._log = open(log_path, 'wb')
+        self.proc = subprocess.Popen(self.argv, env=env, stdout=self._log,
+                                     stderr=subprocess.STDOUT, cwd=REPO)
+
+    def log(self) -> str:
+        """Return what the process wrote so far."""
+        self._log.flush()
+        with open(self.log_path, encoding='utf-8', errors='replace') as f:
+            return f.read()
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the process to end; return its exit status."""
+        return self.proc.wait(timeout=timeout)
+
+    def stop(self) -> Optional[int]:
+        """Stop the process (SIGINT, then SIGKILL after 10 s); return its exit status."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10.0)
+        self._log.close()
+        return self.proc.returncode
+
+
+class Wheel:
+    """
+    The probe's view of one node: publishers of its inputs, its outputs, its services.
+
+    Parameters
+    ----------
+    ros : Ros
+        The test's ROS harness.
+    namespace : str
+        Namespace of the node under test ('' or e.g. ``/fl``).
+
+    """
+
+    def __init__(self, ros: 'Ros', namespace: str = '') -> None:
+        from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
+        from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+        from sensor_msgs.msg import JointState
+
+        from tirecav_ros.spindle_loads_node import PRELOAD_QOS, stream_qos
+        self.ros = ros
+        self.ns = namespace.rstrip('/')
+        node = ros.probe
+        qos = stream_qos(1000)
+        self.road_topic = f'{self.ns}/road_height'
+        self.wrench_topic = f'{self.ns}/spindle_wrench'
+        self.road_pub = node.create_publisher(PointStamped, self.road_topic, qos)
+        self.hub_pub = node.create_publisher(Vector3Stamped, f'{self.ns}/hub_displacement',
+                                             qos)
+        self.joint_pub = node.create_publisher(JointState, f'{self.ns}/joint_states', qos)
+        self.wrenches: List = []
+        self.preloads: List = []
+        self.wrench_sub = node.create_subscription(
+            WrenchStamped, self.wrench_topic, self.wrenches.append, qos)
+        self.preload_sub = node.create_subscription(
+            WrenchStamped, f'{self.ns}/spindle_preload', self.preloads.append, PRELOAD_QOS)
+        fqn = f'{self.ns}/{NODE_NAME}'
+        self.fqn = fqn
+        self.set_client = node.create_client(SetParameters, f'{fqn}/set_parameters')
+        self.get_client = node.create_client(GetParameters, f'{fqn}/get_parameters')
+        self.describe_client = node.create_client(DescribeParameters,
+                                                  f'{fqn}/describe_parameters')
+
+    def handshake(self, timeout: float = TIMEOUT_S) -> None:
+        """Wait until the node's inputs, outputs and parameter services are matched."""
+        probe = self.ros.probe
+        self.ros.spin_until(
+            lambda: (self.road_pub.get_subscription_count() >= 1
+                     and self.hub_pub.get_subscription_count() >= 1
+                     and self.joint_pub.get_subscription_count() >= 1
+                     and probe.count_publishers(self.wrench_topic) >= 1
+                     and self.set_client.service_is_ready()
+                     and self.get_client.service_is_ready()
+                     and self.describe_client.service_is_ready()),
+            timeout, f'discovery of {self.fqn}')
+        # The subscription count rises when the reader is matched; give the reliable
+        # writer-reader pair its first heartbeat before the stream starts.
+        self.ros.spin_for(0.2)
+
+    def send_road(self, stamp_ns: int, height: float) -> None:
+        """Publish one road_height sample."""
+        from tirecav_ros.conversions import road_msg
+        self.road_pub.publish(road_msg(stamp_ns, height))
+
+    def stream(self, stamps_ns: Sequence[int], heights: Sequence[float],
+               window: int = 400, timeout: float = TIMEOUT_S,
+               pauses: Optional[Dict[int, Callable[[], None]]] = None) -> List:
+        """
+        Send road samples that are all accepted; return the wrenches they produced.
+
+        At most ``window`` samples are in flight (sent but not yet answered), below the
+        QoS depth of 1000, so a reliable KEEP_LAST history never overwrites a sample.
+
+        Parameters
+        ----------
+        stamps_ns, heights : sequence
+            Stamps [ns] and road heights [m].
+        window : int
+            Largest number of unanswered samples.
+        timeout : float
+            Longest wait for progress [s].
+        pauses : dict of int to callable, optional
+            ``pauses[i]()`` is called before sample ``i`` is sent, once every earlier
+            sample has been answered (e.g. a parameter change at a known sample).
+
+        """
+        from tirecav_ros.conversions import road_msg
+        base = len(self.wrenches)
+        pauses = pauses or {}
+        for i, (stamp, z) in enumerate(zip(stamps_ns, heights)):
+            if i in pauses:
+                self.ros.spin_until(lambda: len(self.wrenches) - base >= i, timeout,
+                                    f'outputs before sample {i}')
+                pauses[i]()
+            if i - (len(self.wrenches) - base) >= window:
+                self.ros.spin_until(lambda: i - (len(self.wrenches) - base) < window // 2,
+                                    timeout, f'outputs of {self.road_topic} (sample {i})')
+            self.road_pub.publish(road_msg(int(stamp), float(z)))
+            if i % 50 == 0:
+                self.ros.spin_once(0.0)
+        n = len(stamps_ns)
+        self.ros.spin_until(lambda: len(self.wrenches) - base >= n, timeout,
+                            f'all {n} outputs of {self.road_topic}')
+        return self.wrenches[base:]
+
+    def _call(self, client, request, timeout: float = TIMEOUT_S):
+        future = client.call_async(request)
+        self.ros.spin_until(future.done, timeout, f'service {client.srv_name}')
+        return future.result()
+
+    def set_parameters(self, values: Dict[str, object]) -> List:
+        """Call ``<node>/set_parameters`` as ``ros2 param set`` does; return the results."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        request = SetParameters.Request()
+        request.parameters = [Parameter(k, value=v).to_parameter_msg()
+                              for k, v in values.items()]
+        return list(self._call(self.set_client, request).results)
+
+    def get_parameters(self, names: Sequence[str]) -> Dict[str, object]:
+        """Call ``<node>/get_parameters``; return the values as Python objects."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        request = GetParameters.Request(names=list(names))
+        response = self._call(self.get_client, request)
+        return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
+
+    def describe_parameters(self, names: Sequence[str]) -> List:
+        """Call ``<node>/describe_parameters``; return the descriptors."""
+        from rcl_interfaces.srv import DescribeParameters
+        request = DescribeParameters.Request(names=list(names))
+        return list(self._call(self.describe_client, request).descriptors)
+
+
+class Ros:
+    """
+    One test's ROS world: a Context in its own domain, an executor and a probe node.
+
+    Attributes
+    ----------
+    domain_id : int
+        The test's ROS_DOMAIN_ID.
+    context : rclpy.context.Context
+        Initialised with ``domain_id``.
+    probe : rclpy.node.Node
+        The test's own node (publishers of inputs, subscribers of outputs, clients).
+    diagnostics : list
+        Every ``/diagnostics`` message received.
+
+    """
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.domain_id = domain_id
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.probe = rclpy.create_node('probe', context=self.context)
+        self.executor.add_node(self.probe)
+        self.nodes = [self.probe]
+        self.diagnostics: List = []
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics',
+                                       self.diagnostics.append, 100)
+
+    def add_node(self, node) -> None:
+        """Spin ``node`` in this harness's executor (an in-process node under test)."""
+        self.executor.add_node(node)
+        self.nodes.append(node)
+
+    def wheel(self, namespace: str = '') -> Wheel:
+        """Return a probe view of the node in ``namespace``."""
+        return Wheel(self, namespace)
+
+    def spin_once(self, timeout: float = 0.01) -> None:
+        """Execute at most one ready callback."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def spin_for(self, duration: float) -> None:
+        """Spin for ``duration`` [s] of wall time."""
+        end = time.monotonic() + duration
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float = TIMEOUT_S,
+                   what: str = 'condition') -> None:
+        """Spin until ``predicate()`` holds; fail the test after ``timeout`` [s]."""
+        end = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > end:
+                raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        """Destroy the nodes and shut the context down."""
+        import rclpy
+        self.executor.shutdown(timeout_sec=1.0)
+        for node in self.nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)

@@ -1,0 +1,512 @@
+"""
+The spindle-loads node over real DDS: streams, physics through the node, controls, bad input.
+
+Every DDS test runs in its own ROS domain (conftest.py) against a node started either in
+this process (``SpindleLoadsNode`` in the test's Context, parameters from
+``--params-file``) or as a subprocess from the console script. The numbers checked come
+from the frequency-domain solution of the assembled system (``AssembledSystem.frf``) or
+from the registry, never from the node itself.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from ros_harness import CONFIG, node_executable, TIMEOUT_S
+from tirecav_core.parameters import ModelConfig, REGISTRY
+from tirecav_ros import conversions as cv
+from tirecav_ros.spindle_loads_node import (descriptor_for, InputStatistics,
+                                            parameter_table, RUNTIME_PARAMETERS)
+
+#: Stamps start at an epoch-like time, where a double carries only ~0.2 us: the node
+#: must keep integer nanoseconds.
+T0_NS = 1_700_000_000_000_000_000
+#: Sampling rate of the sine tests [Hz] (see test_sine_response_matches_frf).
+FS_HZ = 10_000
+PERIOD_NS = 1_000_000_000 // FS_HZ
+#: Wheel-hub frame of the default parameters file.
+FRAME = 'wheel_hub'
+
+
+# -------------------------------------------------------------------------- helpers
+
+
+def in_process_node(ros, *overrides, namespace=None):
+    """Build the node in the test's Context from the parameters file plus ``-p`` overrides."""
+    from tirecav_ros.spindle_loads_node import SpindleLoadsNode
+    args = ['--ros-args', '--params-file', CONFIG]
+    for text in overrides:
+        args += ['-p', text]
+    node = SpindleLoadsNode(context=ros.context, cli_args=args, use_global_arguments=False,
+                            namespace=namespace)
+    ros.add_node(node)
+    return node
+
+
+def node_argv(*ros_args):
+    """Return the console-script command line with ``--ros-args ros_args``."""
+    exe = node_executable()
+    if exe is None:
+        pytest.skip('the spindle_loads_node console script is not installed')
+    return [exe, '--ros-args', *ros_args]
+
+
+def config_with(values=None):
+    """Return the parameters file's configuration with some values changed."""
+    return ModelConfig.from_yaml(CONFIG).with_values(values or {})
+
+
+def viscous_system(values=None):
+    """
+    Return the viscous-equivalent assembled system of a configuration.
+
+    The node integrates the time-domain form, in which the loss factors are replaced by
+    modal viscous damping (``AssembledSystem.viscous_equivalent``); its frequency-domain
+    solution ``frf`` is the steady state the node must reach.
+    """
+    from tirecav_core.model import build_model
+    return build_model(config_with(values), 'deformed').system.viscous_equivalent()
+
+
+def fz_frf(system, freq_hz):
+    """Return ``H_fz,road(f)`` [N/m] of a system (frequency-domain solver)."""
+    return system.frf(np.asarray(freq_hz, float), inputs=['road'], outputs=['fz'])[:, 0, 0]
+
+
+def slow_poles(system, t_start):
+    """
+    Return the poles [1/s] whose free response has not decayed by ``t_start`` [s].
+
+    Eigenvalues of the first-order form ``[[0, I], [-M^-1 K, -M^-1 C]]`` of the system
+    (one of each conjugate pair) with ``exp(Re(lam) t_start) > 1e-4``: the transients a
+    steady-state fit must model as nuisance terms.
+    """
+    n = system.n_states
+    Minv = np.linalg.inv(system.M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ system.K, -Minv @ system.C]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[(lam.imag >= 0) & (np.exp(lam.real * t_start) > 1e-4)]
+    return lam
+
+
+def fit_phasors(t, y, freq_hz, poles=()):
+    """
+    Least-squares complex amplitudes of ``y(t)`` at the given frequencies.
+
+    Model: ``y = c0 + sum_j Re(Y_j exp(i 2 pi f_j t)) + sum_k (free response of pole
+    lam_k)``; the pole terms ``exp(lam t)`` (real and imaginary parts) absorb transients
+    that have not decayed yet. Returns ``Y_j`` (complex).
+    """
+    t = np.asarray(t, float)
+    tr = t - t[0]
+    cols = [np.ones_like(t)]
+    for f in freq_hz:
+        w = 2 * np.pi * f
+        cols += [np.cos(w * t), np.sin(w * t)]
+    for lam in poles:
+        e = np.exp(lam.real * tr)
+        cols.append(e * np.cos(lam.imag * tr))
+        if lam.imag != 0:
+            cols.append(e * np.sin(lam.imag * tr))
+    X = np.column_stack(cols)
+    scale = np.abs(X).max(axis=0)
+    coef = np.linalg.lstsq(X / scale, np.asarray(y, float), rcond=None)[0] / scale
+    k = np.arange(len(freq_hz))
+    return coef[1 + 2 * k] - 1j * coef[2 + 2 * k]
+
+
+def cavity_peak_hz(system, band=(200.0, 240.0), step=0.5):
+    """Return the frequency of the largest |H_fz,road| in ``band`` on a ``step`` grid [Hz]."""
+    f = np.arange(band[0], band[1] + step / 2, step)
+    return float(f[np.argmax(np.abs(fz_frf(system, f)))])
+
+
+def stamps_of(msgs):
+    """Return the header stamps of messages as integer nanoseconds."""
+    return [cv.stamp_to_ns(m.header.stamp) for m in msgs]
+
+
+def fz_of(msgs):
+    """Return the fz [N] of wrench messages."""
+    return np.array([m.wrench.force.z for m in msgs])
+
+
+def last_status(ros, fqn, predicate=lambda v: True, timeout=TIMEOUT_S):
+    """Wait for a /diagnostics status of node ``fqn`` whose values satisfy ``predicate``."""
+    found = {}
+
+    def check():
+        for msg in reversed(ros.diagnostics):
+            for st in msg.status:
+                if st.name == fqn:
+                    values = cv.values_of(st.values)
+                    if predicate(values):
+                        found['status'] = st
+                        found['values'] = values
+                        return True
+        return False
+    ros.spin_until(check, timeout, f'diagnostics of {fqn}')
+    return found['status'], found['values']
+
+
+# -------------------------------------------------------------------------- without DDS
+
+
+def test_runtime_parameters_are_the_four_controls():
+    """Exactly the cavity switch and the three control parameters change at run time."""
+    assert set(RUNTIME_PARAMETERS) == {
+        'cavity.enabled', 'controls.secondary_cavities.enabled',
+        'controls.acoustic_damping.enabled', 'controls.acoustic_damping.loss_factor'}
+
+
+@pytest.mark.parametrize('name', list(REGISTRY), ids=list(REGISTRY))
+def test_descriptor_from_registry(name):
+    """Description with the unit in brackets, the registry range, read-only unless run-time."""
+    s = REGISTRY[name]
+    d = descriptor_for(s)
+    assert d.description.startswith(s.description)
+    if s.unit != '-':
+        assert d.description.endswith(f'[{s.unit}]')
+    assert s.range_text() in d.additional_constraints
+    assert d.read_only == (not s.runtime)
+    if s.kind in ('float', 'float_list'):
+        assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) \
+            == (s.low, s.high)
+    if s.kind == 'int':
+        assert (d.integer_range[0].from_value, d.integer_range[0].to_value) == (s.low, s.high)
+
+
+def test_docs_parameter_table_is_current():
+    """docs/node.md embeds the table generated from the registry, unchanged."""
+    import os
+    path = os.path.join(os.path.dirname(CONFIG), '..', 'docs', 'node.md')
+    with open(path, encoding='utf-8') as f:
+        text = f.read()
+    begin = text.index('-->', text.index('<!-- parameters:begin')) + 4
+    end = text.index('<!-- parameters:end -->')
+    assert text[begin:end] == parameter_table()
+
+
+def test_statistics_count_suspected_drops_from_stamps():
+    """
+    At 1 kHz, skipping 3 samples then 1 sample gives 4 suspected drops; a gap gives none.
+
+    The running median of the intervals is 1 ms; an interval of 4 ms is 3 missing
+    samples, one of 2 ms is 1; 200 ms exceeds max_gap_s = 50 ms and is a gap. Samples
+    rejected for their stamp do not enter the intervals.
+    """
+    st = InputStatistics(max_gap_s=0.05)
+    ms = 1_000_000
+    stamps = [k * ms for k in range(20)]
+    stamps += [23 * ms] + [24 * ms, 25 * ms] + [27 * ms] + [227 * ms, 228 * ms]
+    for s in stamps:
+        st.record(s, 'ok', 1000)
+    st.record(228 * ms, 'rejected_stamp', 1000, 'repeated')
+    st.record(229 * ms, 'ok', 1000)
+    assert st.suspected_drops == 3 + 1
+    assert st.median_interval_s == 1e-3
+    assert st.counts['rejected_stamp'] == 1 and st.rejected == 1
+    assert st.last_rejection == 'rejected_stamp: repeated'
+    assert st.taken == len(stamps) + 1
+
+
+def test_statistics_loss_of_contact_events_and_step_times():
+    """Two entries into loss of contact are two events; step-time stats are exact."""
+    st = InputStatistics(max_gap_s=0.05)
+    statuses = ['ok', 'loss_of_contact', 'loss_of_contact', 'ok', 'loss_of_contact', 'ok']
+    steps_ns = [10_000, 20_000, 30_000, 40_000, 50_000, 1_000_000]
+    for k, (s, d) in enumerate(zip(statuses, steps_ns)):
+        st.record(k * 1_000_000, s, d)
+    assert st.loss_of_contact_events == 2 and st.counts['loss_of_contact'] == 3
+    summary = st.step_summary()
+    assert summary['count'] == 6
+    assert summary['mean_us'] == pytest.approx(np.mean(steps_ns) / 1e3, rel=1e-12)
+    assert summary['max_us'] == 1000.0
+    # numpy's linear-interpolation percentile of the same six values
+    assert summary['p99_us'] == pytest.approx(np.percentile(steps_ns, 99) / 1e3, rel=1e-12)
+    assert math.isnan(st.step_summary()['mean_us'])          # the window was reset
+
+
+# -------------------------------------------------------------------------- DDS
+
+
+@pytest.mark.dds
+def test_console_script_answers_every_input_once_in_order(ros, start_process):
+    """
+    The console-script node answers 2000 samples with 2000 wrenches, same stamps, in order.
+
+    Also: the latched preload reaches a late subscriber and equals the model's static
+    preload; the diagnostics count every input, no rejection and no suspected drop.
+    """
+    from tirecav_core.model import build_model
+    start_process(node_argv('--params-file', CONFIG, '-p', 'diagnostics_period_s:=0.2'))
+    wheel = ros.wheel('')
+    wheel.handshake()
+    n = 2000
+    rng = np.random.default_rng(7)
+    stamps = [T0_NS + k * 1_000_000 for k in range(n)]
+    z = 2e-4 * rng.standard_normal(n)                # 0.2 mm rms, far from loss of contact
+    out = wheel.stream(stamps, z)
+    assert stamps_of(out) == stamps
+    assert all(m.header.frame_id == FRAME for m in out)
+    w = np.array([cv.msg_to_wrench(m) for m in out])
+    assert np.all(np.isfinite(w)) and np.any(w != 0.0)
+    ros.spin_until(lambda: len(wheel.preloads) >= 1, TIMEOUT_S, 'the latched preload')
+    preload = build_model(config_with(), 'deformed').preload
+    # Same computation in both processes; the float64 fields carry it exactly.
+    np.testing.assert_array_equal(cv.msg_to_wrench(wheel.preloads[0]), preload)
+    _, values = last_status(ros, '/spindle_loads', lambda v: v['inputs_received'] == str(n))
+    assert values['inputs_taken'] == str(n) and values['outputs_published'] == str(n)
+    assert values['inputs_rejected'] == '0' and values['suspected_drops'] == '0'
+    assert float(values['preload.fz']) == pytest.approx(preload[2], rel=1e-5)  # 6 digits
+
+
+def _sine_run(ros, freqs, amps, duration_s, overrides=()):
+    node = in_process_node(ros, *overrides)
+    wheel = ros.wheel('')
+    wheel.handshake()
+    n = int(round(duration_s * FS_HZ))
+    k = np.arange(n)
+    t = k / FS_HZ
+    z = sum(a * np.sin(2 * np.pi * f * t) for f, a in zip(freqs, amps))
+    stamps = [T0_NS + int(i) * PERIOD_NS for i in k]
+    out = wheel.stream(stamps, z)
+    assert stamps_of(out) == stamps
+    return node, t, z, fz_of(out)
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_sine_response_matches_frf(ros):
+    """
+    Steady-state |F_z| of road sines at 60, 150 Hz, the cavity peak and 300 Hz is |H|.
+
+    One multisine (0.1 mm per component, superposition holds: the model is linear and
+    far from loss of contact) sampled at 10 kHz for 1.6 s; the amplitudes are fitted by
+    least squares on 0.6..1.6 s, with the free responses of the lightly damped poles
+    (the default cavity mode decays with a time constant of about a second) as nuisance
+    terms. Tolerance 2 %: the first-order-hold discretization and the reduction to
+    ``reduction.fmax_hz`` with static correction each stay well below it.
+    """
+    system = viscous_system()
+    f_cav = cavity_peak_hz(system)
+    freqs = [60.0, 150.0, f_cav, 300.0]
+    node, t, z, fz = _sine_run(ros, freqs, [1e-4] * 4, 1.6)
+    sel = t >= 0.6
+    poles = slow_poles(system, 0.6)
+    U = fit_phasors(t[sel], z[sel], freqs)
+    Y = fit_phasors(t[sel], fz[sel], freqs, poles)
+    H = fz_frf(system, freqs)
+    ratio = np.abs(Y / U) / np.abs(H)
+    np.testing.assert_allclose(ratio, 1.0, rtol=0.02, err_msg=f'|H_node| / |H_frf| at '
+                               f'{freqs} Hz')
+
+
+def _set_ok(wheel, values):
+    results = wheel.set_parameters(values)
+    assert all(r.successful for r in results), [r.reason for r in results]
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_controls_switch_cavity_amplitude_as_frfs_predict(ros):
+    """
+    Each run-time control changes the cavity-peak amplitude by the FRF ratio, no gap.
+
+    A road sine at the default cavity peak (0.1 mm, 10 kHz); the parameters are set
+    through /spindle_loads/set_parameters between two known samples. Per segment the
+    amplitude is fitted on its last 0.8 s with the slow poles of that configuration as
+    nuisance terms; each ratio to the previous segment must equal the ratio of the FRFs
+    of the two configurations within 2 % (the tolerance of the FRF test; the
+    discretization factor of the same frequency largely cancels in the ratio).
+    """
+    base = viscous_system()
+    f_cav = cavity_peak_hz(base)
+    steps = [
+        {},
+        {'controls.acoustic_damping.enabled': True},
+        {'controls.acoustic_damping.loss_factor': 0.1},
+        {'controls.secondary_cavities.enabled': True},
+        {'controls.acoustic_damping.enabled': False},
+        {'cavity.enabled': False},
+    ]
+    seg_s, fit_s = 1.4, 0.8
+    per_seg = int(round(seg_s * FS_HZ))
+    n = per_seg * len(steps)
+    node = in_process_node(ros)
+    wheel = ros.wheel('')
+    wheel.handshake()
+    k = np.arange(n)
+    t = k / FS_HZ
+    z = 1e-4 * np.sin(2 * np.pi * f_cav * t)
+    stamps = [T0_NS + int(i) * PERIOD_NS for i in k]
+    pauses = {s * per_seg: (lambda v=v: _set_ok(wheel, v)) for s, v in enumerate(steps) if v}
+    out = wheel.stream(stamps, z, pauses=pauses)
+    assert stamps_of(out) == stamps                  # no gap across the switches
+    fz = fz_of(out)
+    values, measured, predicted = {}, [], []
+    for s, change in enumerate(steps):
+        values.update(change)
+        system = base if s == 0 else viscous_system(values)
+        sel = (k >= (s + 1) * per_seg - int(fit_s * FS_HZ)) & (k < (s + 1) * per_seg)
+        t_since = (seg_s - fit_s)
+        Y = fit_phasors(t[sel], fz[sel], [f_cav], slow_poles(system, t_since))[0]
+        U = fit_phasors(t[sel], z[sel], [f_cav])[0]
+        measured.append(abs(Y / U))
+        predicted.append(abs(fz_frf(system, [f_cav])[0]))
+    assert node.controls['cavity.enabled'] is False
+    got = wheel.get_parameters(list(RUNTIME_PARAMETERS))
+    assert got == {'cavity.enabled': False, 'controls.secondary_cavities.enabled': True,
+                   'controls.acoustic_damping.enabled': False,
+                   'controls.acoustic_damping.loss_factor': 0.1}
+    ratios_node = np.array(measured[1:]) / np.array(measured[:-1])
+    ratios_frf = np.array(predicted[1:]) / np.array(predicted[:-1])
+    np.testing.assert_allclose(ratios_node, ratios_frf, rtol=0.02,
+                               err_msg=f'amplitude ratios per switch {steps[1:]}')
+
+
+@pytest.mark.dds
+def test_parameter_services_describe_and_reject(ros):
+    """
+    describe_parameters shows units, ranges and read-only flags; bad sets are refused.
+
+    Refused with a reason, old value kept (get_parameters): loss_factor -1 (below the
+    range), loss_factor as text (wrong type), a read-only parameter (tire.width). A valid
+    change (loss_factor 0.2) is accepted and becomes active.
+    """
+    node = in_process_node(ros)
+    wheel = ros.wheel('')
+    wheel.handshake()
+    names = list(REGISTRY)
+    descriptors = wheel.describe_parameters(names)
+    assert [d.name for d in descriptors] == names
+    for d in descriptors:
+        s = REGISTRY[d.name]
+        assert d.read_only == (not s.runtime), d.name
+        if s.unit != '-':
+            assert f'[{s.unit}]' in d.description, d.name
+        if s.kind == 'float':
+            r = d.floating_point_range[0]
+            assert (r.from_value, r.to_value) == (s.low, s.high), d.name
+        if s.kind == 'int':
+            r = d.integer_range[0]
+            assert (r.from_value, r.to_value) == (s.low, s.high), d.name
+    lf = 'controls.acoustic_damping.loss_factor'
+    for values, reason in [({lf: -1.0}, 'out of range'), ({lf: 'high'}, 'type'),
+                           ({'tire.width': 0.2}, 'read-only'),
+                           ({'cavity.enabled': 1}, 'type')]:
+        result = wheel.set_parameters(values)[0]
+        assert not result.successful, values
+        assert reason in result.reason, result.reason
+    assert wheel.get_parameters([lf, 'tire.width', 'cavity.enabled']) == {
+        lf: 0.03, 'tire.width': 0.195, 'cavity.enabled': True}
+    _set_ok(wheel, {lf: 0.2})
+    assert wheel.get_parameters([lf]) == {lf: 0.2}
+    assert node.controls[lf] == 0.2
+
+
+@pytest.mark.dds
+def test_bad_input_is_diagnosed_and_never_published(ros):
+    """
+    NaN/inf road, repeated and backward stamps, a gap and loss of contact.
+
+    The four rejected samples yield no wrench; every other sample yields one, in order,
+    finite; the diagnostics count 2 non-finite, 2 stamp rejections, 1 gap, 1 loss-of-
+    contact event over 3 samples, 3 suspected drops (a 4 ms interval in a 1 ms stream),
+    a non-finite hub displacement and a joint-state message without the wheel joint.
+    """
+    node = in_process_node(ros, 'diagnostics_period_s:=0.1')
+    wheel = ros.wheel('')
+    wheel.handshake()
+    ms = 1_000_000
+    seq = []                               # (stamp offset [ns], road [m], accepted)
+    seq += [(k * ms, 1e-4 * math.sin(0.3 * k), True) for k in range(20)]
+    seq += [(20 * ms, math.nan, False), (21 * ms, math.inf, False), (22 * ms, 0.0, True),
+            (22 * ms, 0.0, False), (10 * ms, 0.0, False)]
+    seq += [(k * ms, 0.0, True) for k in range(23, 28)]
+    seq += [((27 + 200) * ms, 0.0, True)]                       # gap of 200 ms > 50 ms
+    seq += [(k * ms, 0.0, True) for k in range(228, 240)]
+    seq += [(k * ms, 0.0, True) for k in range(243, 250)]       # 3 samples missing
+    seq += [(k * ms, -0.05, True) for k in range(250, 253)]     # 50 mm below: no contact
+    seq += [(k * ms, 0.0, True) for k in range(253, 263)]
+    wheel.hub_pub.publish(cv.hub_msg(T0_NS, math.nan))
+    wheel.joint_pub.publish(cv.joint_state_msg(T0_NS, {'steering_joint': 0.1}))
+    ros.spin_until(lambda: (node.side_counts['hub_messages'] == 1
+                            and node.side_counts['joint_messages'] == 1),
+                   TIMEOUT_S, 'the side inputs')
+    for offset, z, _ in seq:
+        wheel.send_road(T0_NS + offset, z)
+        ros.spin_once(0.0)
+    accepted = [T0_NS + o for o, _, ok in seq if ok]
+    ros.spin_until(lambda: len(wheel.wrenches) >= len(accepted), TIMEOUT_S, 'the wrenches')
+    _, values = last_status(ros, '/spindle_loads',
+                            lambda v: v['inputs_received'] == str(len(seq)))
+    assert stamps_of(wheel.wrenches) == accepted
+    w = np.array([cv.msg_to_wrench(m) for m in wheel.wrenches])
+    assert np.all(np.isfinite(w))
+    expected = {'status.rejected_nonfinite': '2', 'status.rejected_stamp': '2',
+                'inputs_rejected': '4', 'outputs_published': str(len(accepted)),
+                'gaps': '1', 'loss_of_contact_events': '1', 'loss_of_contact_samples': '3',
+                'suspected_drops': '3', 'hub_rejected_nonfinite': '1', 'joint_missing': '1'}
+    assert {k: values[k] for k in expected} == expected
+    assert values['last_rejection'].startswith('rejected_stamp')
+    from diagnostic_msgs.msg import DiagnosticStatus
+    levels = {st.level for msg in ros.diagnostics for st in msg.status}
+    assert DiagnosticStatus.WARN in levels
+
+
+@pytest.mark.dds
+def test_two_instances_answer_only_their_own_topics(ros, start_process):
+    """Nodes in /fl and /fr: samples sent to one namespace are answered by that node only."""
+    start_process(node_argv('-r', '__ns:=/fl', '-p', 'frame_id:=fl_wheel_hub'), 'fl')
+    start_process(node_argv('-r', '__ns:=/fr', '-p', 'frame_id:=fr_wheel_hub'), 'fr')
+    fl, fr = ros.wheel('/fl'), ros.wheel('/fr')
+    fl.handshake()
+    fr.handshake()
+    a = [T0_NS + k * 1_000_000 for k in range(300)]
+    b = [T0_NS + k * 1_000_000 for k in range(500, 700)]
+    out_fl = fl.stream(a, np.zeros(len(a)))
+    ros.spin_for(0.5)
+    assert len(fr.wrenches) == 0
+    out_fr = fr.stream(b, np.zeros(len(b)))
+    ros.spin_for(0.5)
+    assert stamps_of(out_fl) == a and stamps_of(out_fr) == b
+    assert len(fl.wrenches) == len(a) and len(fr.wrenches) == len(b)
+    assert {m.header.frame_id for m in out_fl} == {'fl_wheel_hub'}
+    assert {m.header.frame_id for m in out_fr} == {'fr_wheel_hub'}
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('override, message', [
+    ('tire.width:=0.0', 'tire.width'),                        # exclusive bound (0, 2]
+    ('tire.poisson_ratio:=0.5', 'tire.poisson_ratio'),        # exclusive bound (0, 0.5)
+    ('tire.rim_radius:=0.4', 'tire.rim_radius'),              # not below outer radius
+    ('tire.width:=1', 'tire.width'),                          # an integer for a float
+    ('tire.widht:=0.2', 'tire.widht'),                        # unknown name
+], ids=['zero_width', 'poisson_half', 'rim_outside', 'int_for_float', 'typo'])
+def test_invalid_startup_parameters_exit_2_with_one_line(start_process, override, message):
+    """The node refuses bad parameters at start-up: exit status 2, one line naming them."""
+    p = start_process(node_argv('--params-file', CONFIG, '-p', override))
+    status = p.wait(timeout=60.0)
+    lines = [ln for ln in p.log().splitlines() if ln.strip()]
+    assert status == 2, p.log()
+    errors = [ln for ln in lines if ln.startswith('spindle_loads_node: error:')]
+    assert len(errors) == 1 and message in errors[0], p.log()
+    assert 'Traceback' not in p.log()
+
+
+@pytest.mark.dds
+def test_use_sim_time_stamps_diagnostics_with_clock(ros):
+    """With use_sim_time, /diagnostics carries /clock time and follows its pace."""
+    from rosgraph_msgs.msg import Clock
+    node = in_process_node(ros, 'use_sim_time:=true', 'diagnostics_period_s:=0.1')
+    clock = ros.probe.create_publisher(Clock, '/clock', 10)
+    ros.spin_until(lambda: clock.get_subscription_count() >= 1, TIMEOUT_S, '/clock match')
+    start = 5000 * 10 ** 9
+    for k in range(40):
+        clock.publish(Clock(clock=cv.ns_to_stamp(start + k * 50_000_000)))
+        ros.spin_for(0.02)
+    stamps = [cv.stamp_to_ns(m.header.stamp) for m in ros.diagnostics]
+    assert stamps and all(start <= s <= start + 40 * 50_000_000 for s in stamps), stamps
+    assert node.get_clock().now().nanoseconds >= start
