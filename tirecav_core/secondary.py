@@ -32,7 +32,7 @@ Piston (screen plus the air slug at the mouth, seed 4.6 with ``Z_s = R_s + i ome
 
 ``m_s`` holds the screen's mass reactance and the end correction ``rho delta`` of the
 mouth radiating into the cavity (a flanged piston, delta = 8 r_j / (3 pi); Kinsler et
-al., *Fundamentals of Acoustics*, 4th ed., 2000, sec. 7.5 and 10.2); ``m_res`` is the
+al., *Fundamentals of Acoustics*, 4th ed., 2000, sec. 7.5); ``m_res`` is the
 static (mode-acceleration) correction of the truncated tube modes i > N,
 ``(2 rho L_j / pi^2) sum_{i > N} 1 / i^2`` (exact: ``rho L_j / 3`` for all i >= 1). The
 shell feels the tube through P_0 only: ``K += (rho c^2 / V) s0 A^T``; the wrench gets
@@ -56,11 +56,12 @@ from tirecav_core.parameters import ModelConfig, ScreenParameters
 
 #: Name of the builder block holding every tube's states.
 BLOCK = 'secondary'
-#: End correction of a flanged circular piston per unit radius, 8 / (3 pi) (Rayleigh;
-#: Kinsler et al., *Fundamentals of Acoustics*, 4th ed., eq. 7.5.12 and sec. 10.2).
+#: End correction of a flanged circular piston per unit radius, 8 / (3 pi): the
+#: low-frequency radiation mass of a baffled piston (Rayleigh; Kinsler et al.,
+#: *Fundamentals of Acoustics*, 4th ed., 2000, sec. 7.5; 0.61 r is the unflanged value).
 FLANGED_END_CORRECTION = 8.0 / (3.0 * math.pi)
-#: Dynamic viscosity of air at 20 degC [Pa s] (seed App. F: about 18e-6; Kinsler et al.,
-#: 4th ed., Table A10: 1.81e-5).
+#: Dynamic viscosity of air at 20 degC [Pa s] (seed App. F: about 18e-6; 1.81e-5 from
+#: the standard property tables).
 AIR_VISCOSITY = 1.81e-5
 
 _PREFIX = 'controls.secondary_cavities.'
