@@ -17,7 +17,7 @@ from tirecav_core.coupling import CavityBlock
 from tirecav_core.errors import ParameterError, TirecavWarning
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig, ScreenParameters
-from tirecav_core.secondary import (AIR_VISCOSITY, BLOCK, FLANGED_END_CORRECTION,
+from tirecav_core.secondary import (AIR_VISCOSITY, FLANGED_END_CORRECTION,
                                     screen_impedance, tubes)
 
 SC = 'controls.secondary_cavities.'
