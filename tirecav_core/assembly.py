@@ -164,6 +164,33 @@ class AssembledSystem:
             out[k] = Cx @ x + D
         return out
 
+    def transfer(self, freq_hz: NDArray, forces: NDArray, readout: NDArray) -> NDArray:
+        """
+        Return ``readout @ Z(omega)^-1 @ forces`` at each frequency (eig path, no extras).
+
+        Parameters
+        ----------
+        freq_hz : array_like, shape (n_f,)
+            Frequencies [Hz].
+        forces : ndarray, shape (n, k)
+            Generalised force columns.
+        readout : ndarray, shape (r, n)
+            Rows reading the coordinates.
+
+        Returns
+        -------
+        ndarray, complex, shape (n_f, r, k)
+
+        """
+        if self.extra:
+            raise TirecavError('transfer: frequency-dependent terms need frf()')
+        omega = 2.0 * np.pi * np.atleast_1d(np.asarray(freq_hz, dtype=float))
+        lam, V_top, W = self._eig()
+        den = 1.0 / (1j * omega[:, None] - lam[None, :])
+        left, right = readout @ V_top, W @ forces
+        R = (left.T[:, :, None] * right[:, None, :]).reshape(lam.size, -1)
+        return (den @ R).reshape(omega.size, left.shape[0], right.shape[1])
+
     def _eig(self):
         """
         Return (lam, V_top, W) of the first-order form, cached.
