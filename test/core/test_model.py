@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize_scalar
 
 from tirecav_core.cavity import cavity_modes
 from tirecav_core.coupling import coupling_matrix, rim_wrench
@@ -10,6 +9,7 @@ from tirecav_core.errors import ParameterError
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
 from tirecav_core.shell import dm_modes
+from tirecav_core.validation import cavity_peak
 
 CFG = ModelConfig.default()
 
@@ -22,18 +22,6 @@ def free():
 @pytest.fixture(scope='module')
 def deformed():
     return build_model(CFG, 'deformed')
-
-
-def cavity_peak(system, inp, f010, span=0.15):
-    """Return (frequency [Hz], |F_z|) of the largest |F_z| within f010 (1 +- span)."""
-    f = np.linspace(f010 * (1 - span), f010 * (1 + span), 3001)
-    H = np.abs(system.frf(f, inputs=[inp], outputs=['fz'])[:, 0, 0])
-    i = int(np.argmax(H))
-    lo, hi = f[max(i - 1, 0)], f[min(i + 1, f.size - 1)]
-    res = minimize_scalar(
-        lambda x: -abs(system.frf([x], inputs=[inp], outputs=['fz'])[0, 0, 0]),
-        bounds=(lo, hi), method='bounded', options={'xatol': 1e-7})
-    return float(res.x), float(-res.fun)
 
 
 def local_maxima(f, H):
