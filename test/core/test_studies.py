@@ -231,6 +231,37 @@ def test_acoustic_damping_lowers_the_cavity_peak_only():
     assert change[2] / change[1] == pytest.approx(3.0, rel=0.1)
 
 
+def test_viscous_equivalent_of_the_acoustic_loss_keeps_the_cavity_peak():
+    """
+    The time domain's viscous form of eta_A = 0.03 lowers the cavity peak by f_pk / f_010.
+
+    ``viscous_equivalent`` puts ``c = eta K / omega_k`` on each mode: equal dissipation at
+    the mode's own (uncoupled) frequency. The coupled peak sits at f_pk > f_010, where the
+    viscous loss is ``eta f_pk / f_010``: the peak falls by ``20 log10(f_pk / f_010)``
+    (model-notes item 8: the difference from the hysteretic form at the resonance).
+    """
+    from dataclasses import replace as dc_replace
+
+    from tirecav_core.model import build_model
+    from tirecav_core.studies import _Response
+    cfg = BASE.with_values({'controls.acoustic_damping.enabled': True,
+                            'controls.acoustic_damping.loss_factor': 0.03})
+    system = build_model(cfg, 'free').system
+    f010 = cavity_frequency(cfg)
+    peaks = []
+    for s in (system, system.viscous_equivalent()):
+        r = _Response(dc_replace(s))
+        mag = np.abs(r(GRID)[:, 0])
+        f_pk, _ = cavity_peak(GRID, mag, f010)
+        peaks.append(r.refine(f_pk, 0.25))
+    change = 20 * np.log10(peaks[1][1] / peaks[0][1])
+    predicted = -20 * np.log10(peaks[0][0] / f010)
+    print(f'\neta_A = 0.03: viscous-equivalent cavity peak {change:+.4f} dB against the '
+          f'hysteretic one; -20 log10(f_pk / f_010) = {predicted:+.4f} dB')
+    # 0.05 dB: the structural modes' own viscous conversion and O(eta^2) terms.
+    assert change == pytest.approx(predicted, abs=0.05)
+
+
 # --------------------------------------------------------------------------------------
 # Command line
 # --------------------------------------------------------------------------------------
