@@ -1051,13 +1051,13 @@ class TopicSeries:
     Attributes
     ----------
     stamp_ns : ndarray of int64
-        Header stamps [ns].
+        Header stamps [ns] (empty where not kept).
     value : ndarray of float64
         ``point.z``, ``vector.z`` or the joint position (NaN if the joint is absent).
     order : ndarray of int64
         Position in bag order.
     log_ns : ndarray of int64
-        Log times [ns].
+        Log times [ns] (empty where not kept).
 
     """
 
@@ -1069,7 +1069,7 @@ class TopicSeries:
     @property
     def count(self) -> int:
         """Return the number of messages."""
-        return int(self.stamp_ns.size)
+        return int(self.value.size)
 
 
 @dataclass(frozen=True)
@@ -1165,15 +1165,21 @@ def read_inputs(path: str, wheel_joint: str = 'wheel_joint') -> BagInputs:
             for topic, raw in block.items():
                 stamps, values, slow = _decode_block(raw, wheel_joint, store)
                 fallback += slow
-                series[topic].append((stamps, values, raw.order, raw.log_ns))
+                if topic == ROAD_TOPIC:
+                    series[topic].append((stamps, values, raw.order, raw.log_ns))
+                else:           # only the value and the bag order are needed
+                    series[topic].append((values, raw.order))
     merged = {}
+    none = np.zeros(0, dtype=np.int64)
     for topic, parts in series.items():
-        if parts:
-            merged[topic] = TopicSeries(*(np.concatenate([p[i] for p in parts])
-                                          for i in range(4)))
-        else:
-            e = np.zeros(0, dtype=np.int64)
-            merged[topic] = TopicSeries(e, np.zeros(0), e, e)
+        width = 4 if topic == ROAD_TOPIC else 2
+        cols = [np.concatenate([p[i] for p in parts]) if parts else none
+                for i in range(width)]
+        parts.clear()
+        if topic == ROAD_TOPIC:
+            merged[topic] = TopicSeries(cols[0], cols[1].astype(float), cols[2], cols[3])
+        else:           # hub and joint: stamps and log times are not kept
+            merged[topic] = TopicSeries(none, cols[0].astype(float), cols[1], none)
     road = merged[ROAD_TOPIC]
     if road.count == 0:
         raise InputError(f'{path}: the {ROAD_TOPIC} topic has no messages')
@@ -1239,10 +1245,9 @@ def write_output_bag(in_path: str, out_path: str, inputs: BagInputs, accepted: N
     w = np.asarray(wrench, dtype=float)
     if not np.all(np.isfinite(w[accepted])):
         raise InputError('write_output_bag: non-finite wrench in an accepted sample')
-    wrows = encode_wrench_stamped(inputs.stamp_ns[accepted], w[accepted], frame_id)
+    rows_of = np.flatnonzero(accepted)
     worder = inputs.order[accepted]
     wlog = inputs.log_ns[accepted]
-    width = wrows.shape[1]
     with BagReader(in_path) as bag:
         present = [t for t in INPUT_TOPICS if t in bag.topics]
         topics = [(t, TOPIC_TYPES[t]) for t in present] + [(WRENCH_TOPIC, WRENCH_STAMPED)]
@@ -1255,7 +1260,11 @@ def write_output_bag(in_path: str, out_path: str, inputs: BagInputs, accepted: N
                 hi = int(np.searchsorted(worder, last, side='right'))
                 sel = slice(done, hi)
                 done = hi
-                _write_merged(out, parts, kw, worder[sel], wlog[sel], wrows[sel], width)
+                # Encode only this block's wrenches: memory stays bounded by a chunk.
+                idx = rows_of[sel]
+                wrows = encode_wrench_stamped(inputs.stamp_ns[idx], w[idx], frame_id)
+                _write_merged(out, parts, kw, worder[sel], wlog[sel], wrows,
+                              wrows.shape[1])
             if done != worder.size:
                 raise InputError(f'{in_path}: changed while it was read')
         return dict(out.counts)

@@ -13,11 +13,13 @@ from tirecav_ros.cli.cmd_replay import third_octave_levels
 
 
 #: A coarse mode set: these tests check the replay plumbing, not the physics, and the
-#: simulator builds in seconds with it (the defaults take minutes).
+#: simulator builds in seconds with it (the defaults take minutes). The tubes are off,
+#: so a 90 deg grid of rotating-tube variants (4 instead of 72) changes no result.
 SMALL = {'model.max_axial_order': 3, 'model.max_circ_order': 6,
          'model.structure_fmax_hz': 600.0, 'model.cavity_fmax_hz': 600.0,
          'model.cavity_max_circ_order': 4, 'model.contact_points': 8,
-         'model.residual_axial_order': 200, 'reduction.fmax_hz': 500.0}
+         'model.residual_axial_order': 200, 'reduction.fmax_hz': 500.0,
+         'reduction.angle_step_deg': 90.0}
 
 
 def write_small_config(path):
