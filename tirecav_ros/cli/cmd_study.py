@@ -2,7 +2,7 @@
 ``tirecav study``: design studies of the cavity-resonance controls (seed Chapter 4).
 
 ``tirecav study {length,radius,open-area,angle,damping} --out DIR`` writes, for the
-chosen case, ``DIR/<study>_<case>.png`` (|F_z| and |M_x| against frequency for every
+chosen case, ``DIR/<study>_<case>.png`` (``<study>-tuned`` for ``radius --tuned``) (|F_z| and |M_x| against frequency for every
 setting and the no-control baseline, plus the cavity-peak reduction per setting),
 ``DIR/<study>_<case>.csv`` (the magnitudes) and ``DIR/<study>_<case>.json`` (the summary:
 f_010, the cavity peak of each setting, its reduction in dB, the split frequencies, the
@@ -126,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError('--tuned', 'applies to the radius study only')
     result = run_study(args.study, config, args.case, freq, values, tuned=args.tuned)
     summary = result.summary()
-    stem = os.path.join(args.out, f'{args.study}_{args.case}')
+    tag = '-tuned' if args.tuned else ''
+    stem = os.path.join(args.out, f'{args.study}{tag}_{args.case}')
     write_json(summary, stem + '.json')
     write_csv(stem + '.csv', _magnitude_columns(result))
     plot(stem + '.png', result, summary)
