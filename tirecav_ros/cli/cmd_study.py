@@ -2,11 +2,12 @@
 ``tirecav study``: design studies of the cavity-resonance controls (seed Chapter 4).
 
 ``tirecav study {length,radius,open-area,angle,damping} --out DIR`` writes, for the
-chosen case, ``DIR/<study>_<case>.png`` (``<study>-tuned`` for ``radius --tuned``) (|F_z| and |M_x| against frequency for every
+chosen case, ``DIR/<study>_<case>.png`` (|F_z| and |M_x| against frequency for every
 setting and the no-control baseline, plus the cavity-peak reduction per setting),
 ``DIR/<study>_<case>.csv`` (the magnitudes) and ``DIR/<study>_<case>.json`` (the summary:
 f_010, the cavity peak of each setting, its reduction in dB, the split frequencies, the
-optimum length). The figures of merit are defined in ``tirecav_core/studies.py``.
+optimum length); ``radius --tuned`` writes ``radius-tuned_<case>.*``. The figures of
+merit are defined in ``tirecav_core/studies.py``.
 """
 
 import argparse
