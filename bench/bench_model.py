@@ -1,0 +1,68 @@
+"""
+Benchmark the modal build, model assembly and FRFs of the default tire.
+
+Prints wall-clock figures (best of several runs) and ratios against baselines run in
+the same process: a per-(m, n) loop of 3x3 eigen-solves for the modal build, and dense
+solves per frequency for the FRFs. Run: ``.venv/bin/python bench/bench_model.py``.
+"""
+
+import platform
+import time
+
+import numpy as np
+
+from tirecav_core.model import build_model
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.shell import dm_matrix, shell_modes
+
+
+def best(fn, repeat=5):
+    """Return (best wall time [s], last result) of ``fn()``."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+def loop_modal_build(cfg):
+    """Baseline: one 3x3 eigen-solve per (m, n) in a Python loop."""
+    out = []
+    for m in range(1, cfg.model.max_axial_order + 1):
+        for n in range(cfg.model.max_circ_order + 1):
+            out.append(np.linalg.eigh(dm_matrix(cfg.tire, m, n))[0])
+    return out
+
+
+def main() -> None:
+    """Print the figures."""
+    cfg = ModelConfig.default()
+    freq = np.linspace(1.0, 1000.0, 4000)
+    print(f'machine: {platform.node()} {platform.machine()} python {platform.python_version()}')
+    t_modes, modes = best(lambda: shell_modes(cfg.tire, cfg.model))
+    t_loop, _ = best(lambda: loop_modal_build(cfg), repeat=3)
+    print(f'modal build ({len(modes)} shell modes <= {cfg.model.structure_fmax_hz:g} Hz): '
+          f'{t_modes * 1e3:.1f} ms; per-(m,n) loop {t_loop * 1e3:.1f} ms '
+          f'(x{t_loop / t_modes:.1f})')
+    for case in ('free', 'deformed'):
+        t_build, model = best(lambda: build_model(cfg, case), repeat=3)
+        system = model.system
+
+        def fresh_frf():
+            object.__setattr__(system, '_eig_cache', None)
+            system.__dict__.pop('_eig_cache', None)
+            return system.frf(freq)
+        t_frf, H = best(fresh_frf, repeat=3)
+        sub = freq[::40]
+        t_direct, H_direct = best(lambda: system.frf(sub, method='direct'), repeat=1)
+        per_point_direct = t_direct / sub.size
+        err = np.max(np.abs(H[::40] - H_direct)) / np.max(np.abs(H_direct))
+        print(f'{case}: assembly {t_build:.3f} s ({system.n_states} states); '
+              f'4000-point FRF {t_frf:.3f} s incl. eigen-decomposition; dense solves '
+              f'{per_point_direct * 4000:.2f} s for 4000 points (x{per_point_direct * 4000 / t_frf:.1f}); '
+              f'max rel. difference {err:.1e}')
+
+
+if __name__ == '__main__':
+    main()
