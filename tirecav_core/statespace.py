@@ -53,6 +53,8 @@ BLOCK = 64
 CHUNK_BLOCKS = 4096
 #: Discretizations kept per ModalStateSpace (least recently used are dropped).
 CACHE_SIZE = 256
+#: |lambda dt| above which a mode is integrated by the trapezoidal rule (f > fs / 4).
+STIFF = np.pi / 2.0
 #: |lambda dt| below which the hold integrals use their Taylor series.
 _SERIES = 1e-3
 _ONE = np.ones(1)
@@ -196,7 +198,13 @@ class ModalStateSpace:
 
         """
         A, Bs, Cs, Ds, G2, G3 = _first_order(system)
-        lam_all, V_all = linalg.eig(A)
+        # Diagonal balancing (Parlett-Reinsch, as LAPACK dgebal): structural coordinates
+        # and acoustic pressures differ by many orders of magnitude, and the eigenvector
+        # matrix of the scaled problem is far better conditioned (~1e2 instead of ~1e8
+        # for the tire), which keeps W = V^-1 and the FRF accurate to ~1e-12.
+        _, (scale, _) = linalg.matrix_balance(A, permute=False, separate=True)
+        A_bal = A / scale[:, None] * scale[None, :]
+        lam_all, V_bal = linalg.eig(A_bal)
         if not np.all(np.isfinite(lam_all)):
             raise TirecavError('statespace: non-finite eigenvalues of the state matrix')
         keep = lam_all.imag >= 0.0
@@ -205,10 +213,12 @@ class ModalStateSpace:
             raise TirecavError('statespace: eigenvalues of the real state matrix are not in '
                                'conjugate pairs')
         try:
-            W_all = linalg.inv(V_all)
+            W_bal = linalg.inv(V_bal)
         except linalg.LinAlgError:
             raise TirecavError('statespace: the state matrix is defective (no complete set '
                                'of eigenvectors)') from None
+        V_all = V_bal * scale[:, None]
+        W_all = W_bal / scale[None, :]
         idx = np.flatnonzero(keep)
         lam = lam_all[idx]
         order = np.lexsort((lam.real, np.abs(lam.imag), np.abs(lam)))
@@ -300,15 +310,12 @@ class ModalStateSpace:
         pseudo-modes that carry the mass-like residual of input accelerations have no
         static part at all and must stay.
 
-        With ``rtol > 0`` two kinds of negligible modes are also treated:
-
-        - modes the inputs cannot excite (``max_a |b_ka| <= rtol |W_k| |Bs_a|``, e.g. the
-          antisymmetric family under a symmetric load) are dropped;
-        - modes whose largest possible output contribution
-          ``w |c_ok| |b_ka| / |Re lam_k|`` (the modal peak) is at most ``rtol`` times the
-          largest response of the same input in the same output group (forces or
-          moments) keep their state (it matters when controls switch) but lose their
-          output row, and their static output moves into D.
+        With ``rtol > 0``, a kept mode whose largest possible output contribution
+        ``w |c_ok| |b_ka| / |Re lam_k|`` (its modal peak) is at most ``rtol`` times the
+        largest response of the same input in the same output group (forces or moments)
+        keeps its state (it matters when controls switch and the mode becomes visible)
+        but loses its output row, and its static output moves into D; the batch
+        simulation then skips its output.
 
         Parameters
         ----------
@@ -336,11 +343,6 @@ class ModalStateSpace:
             keep |= share > band_rtol
         silent = np.zeros_like(keep)
         if rtol > 0.0:
-            b_norm = np.linalg.norm(self._input_matrix(), axis=0)
-            w_norm = np.linalg.norm(self.W, axis=1)
-            ctrl = np.max(np.abs(self.b) / np.maximum(np.outer(w_norm, b_norm), 1e-300),
-                          axis=1)
-            keep &= ctrl > rtol
             silent = keep & (self._peak_share(keep) <= rtol)
         D = self.D
         S_static = self.S_static
@@ -358,10 +360,6 @@ class ModalStateSpace:
                        c=c[:, idx], D=D, V=self.V[:, idx], W=self.W[idx],
                        S_static=S_static, fmax_hz=min(fmax_hz, self.fmax_hz),
                        _cache=OrderedDict(), _lock=threading.Lock())
-
-    def _input_matrix(self) -> NDArray:
-        """Return the first-order input matrix ``Bs = V diag(w) b`` (real part)."""
-        return np.real(self.V @ (self.weight[:, None] * self.b))
 
     def _channel_scale(self, mask: NDArray) -> NDArray:
         """
@@ -405,6 +403,10 @@ class ModalStateSpace:
             raise TirecavError('statespace: a mode with lambda = 0 has no static equilibrium')
         return -(self.b @ u) / self.lam
 
+    def output(self, q: NDArray, u: NDArray) -> NDArray:
+        """Return the output ``Re(c diag(w) q) + D u`` of a modal state and input."""
+        return (self.c @ (self.weight * q)).real + self.D @ np.asarray(u, dtype=float)
+
     def to_physical(self, q: NDArray, u: NDArray, du: Optional[NDArray] = None
                     ) -> Tuple[NDArray, NDArray]:
         """
@@ -444,6 +446,17 @@ class ModalStateSpace:
         result is cached by ``(dt, method)``, so irregular stamps that repeat cost one
         dictionary look-up.
 
+        Modes with ``|lam| dt > pi / 2`` (natural frequency above a quarter of the
+        sampling rate, far above the band of a road signal) are integrated with the
+        trapezoidal rule under ``foh`` instead: such a mode is quasi-static in the band,
+        and when it carries an input-acceleration path (the stiff pseudo-modes of the
+        mass-like residual) the exact response to a piecewise-linear input is dominated
+        by the impulses of its second derivative at the samples, an image error of
+        about ``(f_mode / fs)^2`` of the mode's contribution. The trapezoidal rule maps
+        the imaginary axis onto the unit circle: no phase error and a magnitude error
+        of ``(omega dt)^2 / 12`` for in-band frequencies (Franklin, Powell and Workman,
+        sec. 6.3.1).
+
         Parameters
         ----------
         dt : float
@@ -467,6 +480,14 @@ class ModalStateSpace:
         if method == 'foh':
             beta0 = (g0 - g1)[:, None] * self.b
             beta1 = g1[:, None] * self.b
+            stiff = np.abs(self.lam) * dt > STIFF
+            if np.any(stiff):
+                # trapezoidal rule (Tustin) for modes above fs / 4: see the docstring
+                lt = self.lam[stiff] * dt / 2.0
+                phi[stiff] = (1.0 + lt) / (1.0 - lt)
+                w = (dt / 2.0) / (1.0 - lt)
+                beta0[stiff] = w[:, None] * self.b[stiff]
+                beta1[stiff] = w[:, None] * self.b[stiff]
         else:
             beta0 = g0[:, None] * self.b
             beta1 = np.zeros_like(self.b)

@@ -1,0 +1,272 @@
+"""Tests of tirecav_core.simulation: the stepping engine of the node and of batch replay."""
+
+import numpy as np
+import pytest
+
+from tirecav_core.errors import InputError, ParameterError
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.simulation import map_state, Simulator, STATUSES
+from tirecav_core.statespace import ModalStateSpace
+
+FS = 10000.0
+
+#: A smaller tire model (same code path, fewer modes) and a 4-angle tube grid keep the
+#: 14 variant builds of a Simulator within seconds.
+SMALL = {'model.structure_fmax_hz': 500.0, 'model.cavity_fmax_hz': 900.0,
+         'reduction.fmax_hz': 600.0, 'reduction.angle_step_deg': 90.0}
+
+
+@pytest.fixture(scope='module')
+def config():
+    """Return the small configuration."""
+    return ModelConfig.default().with_values(SMALL)
+
+
+@pytest.fixture(scope='module')
+def sim(config):
+    """Return a Simulator with every variant built up front."""
+    return Simulator(config, background=False)
+
+
+@pytest.fixture
+def fresh(sim):
+    """Return the shared simulator reset to its initial controls."""
+    sim.set_controls({'cavity.enabled': True,
+                      'controls.secondary_cavities.enabled': False,
+                      'controls.acoustic_damping.enabled': False})
+    sim.reset()
+    return sim
+
+
+def road_record(n=6000, seed=0):
+    """Return stamps and a band-limited road: two sines and smoothed noise [m]."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FS
+    noise = np.convolve(rng.normal(size=n), np.ones(20) / 20, mode='same')
+    road = 2e-3 * np.sin(2 * np.pi * 13 * t) + 3e-4 * np.sin(2 * np.pi * 220 * t) + \
+        1e-4 * noise
+    return t, road
+
+
+def steps(sim, t, road, hub=None, angle=None):
+    """Call ``step`` sample by sample; return wrench and status arrays."""
+    n = len(t)
+    hub = np.zeros(n) if hub is None else hub
+    angle = np.zeros(n) if angle is None else angle
+    out = [sim.step(t[k], road[k], hub[k], angle[k]) for k in range(n)]
+    return np.array([r.wrench for r in out]), [r.status for r in out]
+
+
+def rel(a, b):
+    """Return max |a - b| relative to the largest force (fz) of b."""
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b[:, 2])))
+
+
+def test_first_sample_is_static_equilibrium(fresh):
+    """A constant road from the first sample on gives the static wrench, no transient."""
+    t = np.arange(200) / FS
+    res = fresh.run(t, np.full(200, 1e-3))
+    static = fresh.variant.modal.dc_gain() @ np.array([1e-3, 0.0])
+    # the modal fixed point is exact to rounding
+    assert np.max(np.abs(res.wrench - static)) < 1e-9 * np.abs(static).max()
+    assert np.all(res.status == 0)
+    # 1 mm more compression loads the hub upward by the static stiffness (fz > 0)
+    assert static[2] > 0
+
+
+def test_run_equals_step(fresh, sim):
+    """
+    ``run`` gives the numbers of ``step`` sample by sample, through every rule.
+
+    The record has regular runs, an irregular stretch, a NaN, a repeated and a backward
+    stamp, a long gap and a loss of contact. Differences are rounding of the blocked
+    products (1e-12 of the largest force).
+    """
+    t, road = road_record()
+    t = t.copy()
+    t[1000:1100] += np.linspace(0, 3e-5, 100) * np.sin(np.arange(100))   # jitter
+    road[2000] = np.nan
+    t[2500] = t[2499]                                                     # repeated
+    t[2600] = t[2590]                                                     # backward
+    t[3000:] += 0.2                                                       # gap > 0.05 s
+    road[4000:4010] = -0.02                                               # lift-off
+    hub = 1e-4 * np.sin(2 * np.pi * 5 * t)
+    res = sim.run(t, road, hub)
+    sim.reset()
+    ys, st = steps(sim, t, road, hub)
+    assert rel(res.wrench, ys) < 1e-12
+    assert list(res.status_names()) == st
+    assert np.all(np.isfinite(res.wrench))
+    codes = set(st)
+    assert codes == set(STATUSES), codes
+    events = {i: s for i, s, _ in res.events}
+    assert events[2000] == 'rejected_nonfinite'
+    assert events[2500] == 'rejected_stamp' and events[2600] == 'rejected_stamp'
+    assert events[3000] == 'reset_gap'
+    assert all(events[k] == 'loss_of_contact' for k in range(4000, 4010))
+
+
+def test_deterministic(fresh, sim):
+    """Identical inputs give bit-identical outputs."""
+    t, road = road_record(3000, seed=3)
+    a = sim.run(t, road).wrench
+    sim.reset()
+    b = sim.run(t, road).wrench
+    assert np.array_equal(a, b)
+
+
+def test_rejected_samples_hold_the_wrench(fresh):
+    """NaN, inf, non-numbers and non-increasing stamps: status, finite held wrench."""
+    sim = fresh
+    first = sim.step(0.0, 1e-3)
+    second = sim.step(1e-4, 1.2e-3)
+    for bad in [{'t': float('nan'), 'road': 0.0}, {'t': 2e-4, 'road': float('inf')},
+                {'t': 2e-4, 'road': 0.0, 'hub': float('nan')},
+                {'t': 2e-4, 'road': 0.0, 'wheel_angle': float('-inf')},
+                {'t': 2e-4, 'road': 'high'}]:
+        r = sim.step(**bad)
+        assert r.status == 'rejected_nonfinite' and 'finite' in r.message
+        assert np.array_equal(r.wrench, second.wrench)
+    for stamp in (1e-4, 0.5e-4, 1e-4 + 1e-10):
+        r = sim.step(stamp, 0.0)
+        assert r.status == 'rejected_stamp' and 'not later' in r.message
+        assert np.array_equal(r.wrench, second.wrench)
+    assert np.all(np.isfinite(first.wrench))
+    # the state did not move: the next valid sample continues from the second one
+    ok = sim.step(2e-4, 1.3e-3)
+    assert ok.status == 'ok'
+
+
+def test_long_gap_resets_to_static(fresh):
+    """An interval above max_gap_s restarts at the static equilibrium of the new sample."""
+    sim = fresh
+    for k in range(50):
+        sim.step(k / FS, 1e-3 * np.sin(2 * np.pi * 200 * k / FS))
+    r = sim.step(49 / FS + 0.051, 5e-4)
+    assert r.status == 'reset_gap' and 'max_gap_s' in r.message
+    static = sim.variant.modal.dc_gain() @ np.array([5e-4, 0.0])
+    assert np.allclose(r.wrench, static, rtol=1e-9, atol=1e-9 * abs(static).max())
+
+
+def test_loss_of_contact_clips_to_touching(fresh):
+    """
+    h_bar + eps <= 0 is flagged; the wrench is that of a patch that just touches.
+
+    The road is clipped to hub - h_bar: from static equilibrium the perturbation wrench
+    is the static gain times eps = -h_bar, the same as for a road exactly at -h_bar
+    (which is itself a loss of contact, h_bar + eps = 0).
+    """
+    sim = fresh
+    h_bar = sim._config.contact.static_depth
+    r = sim.step(0.0, -2 * h_bar)
+    assert r.status == 'loss_of_contact' and 'clipped' in r.message
+    static = sim.variant.modal.dc_gain() @ np.array([-h_bar, 0.0])
+    assert np.allclose(r.wrench, static, rtol=1e-9, atol=1e-9 * abs(static).max())
+    sim.reset()
+    touching = sim.step(0.0, -h_bar)
+    assert touching.status == 'loss_of_contact'
+    assert np.array_equal(touching.wrench, r.wrench)
+    sim.reset()
+    sim.step(0.0, 0.0)
+    # moving the hub down (hub < 0) with the road keeps contact: eps = road - hub
+    r = sim.step(1e-4, -2 * h_bar, hub=-2 * h_bar)
+    assert r.status == 'ok'
+
+
+def test_invalid_controls_leave_old(fresh):
+    """An unknown name or bad value raises ParameterError and nothing changes."""
+    sim = fresh
+    before = dict(sim.controls)
+    with pytest.raises(ParameterError, match='controls.acoustic_damping.loss_factor'):
+        sim.set_controls({'controls.acoustic_damping.enabled': True,
+                          'controls.acoustic_damping.loss_factor': 1.5})
+    with pytest.raises(ParameterError, match='not a run-time control'):
+        sim.set_controls({'tire.width': 0.2})
+    with pytest.raises(ParameterError, match='cavity.enabled'):
+        sim.set_controls({'cavity.enabled': 'yes'})
+    assert sim.controls == before
+
+
+def test_identical_variant_switch_changes_nothing(config):
+    """
+    Mapping a state through the physical coordinates into an identical system is exact.
+
+    Two modal systems from the same assembly (built separately) and a random state:
+    q -> (x, x') -> q' agrees to rounding, so the output does not jump (1e-12).
+    """
+    from tirecav_core.model import build_model
+    system = build_model(config).system
+    a = ModalStateSpace.from_system(system).reduce(600.0, rtol=1e-9)
+    b = ModalStateSpace.from_system(system).reduce(600.0, rtol=1e-9)
+    rng = np.random.default_rng(11)
+    q = a.equilibrium([1e-3, 0.0]) + 1e-6 * (rng.normal(size=a.n_modes)
+                                             + 1j * rng.normal(size=a.n_modes))
+    u, du = np.array([1e-3, 2e-4]), np.array([0.1, -0.05])
+    q2 = map_state(a, b, q, u, du)
+    ya, yb = a.output(q, u), b.output(q2, u)
+    assert np.max(np.abs(ya - yb)) < 1e-12 * np.max(np.abs(ya))
+
+
+def test_switch_carries_state(fresh, sim):
+    """
+    Switching the acoustic damping on mid-record carries the state over.
+
+    At the switch sample the output differs from the undamped run only by one interval
+    of different damping: far below the sample-to-sample change of the signal. A reset
+    to static equilibrium instead would jump by the whole dynamic part.
+    """
+    t, road = road_record(4000, seed=5)
+    base = sim.run(t, road).wrench
+    sim.reset()
+    sim.set_controls({'cavity.enabled': True})
+    k = 2000
+    first = sim.run(t[:k], road[:k]).wrench
+    sim.set_controls({'controls.acoustic_damping.enabled': True})
+    second = sim.run(t[k:], road[k:]).wrench
+    # same numbers up to the rounding of a different block partition
+    assert rel(first, base[:k]) < 1e-12
+    jump = np.abs(second[0] - base[k])
+    typical = np.abs(np.diff(base[k - 50:k + 50], axis=0)).max(axis=0)
+    assert jump[2] < 0.05 * typical[2]
+    dynamic = np.abs(base[k] - sim.variant.modal.dc_gain() @ np.array([road[k], 0.0]))
+    assert jump[2] < 1e-2 * dynamic[2]
+    # the damped tire then diverges from the undamped one, as the physics says
+    assert np.abs(second[-500:, 2] - base[-500:, 2]).max() > 10 * jump[2]
+
+
+def test_loss_factor_prepared_off_path(fresh, sim):
+    """A new loss factor is assembled by prepare_loss_factor and swapped in."""
+    sim.prepare_loss_factor(0.1)
+    assert any(k[3] == 0.1 for k in sim.variants)
+    sim.set_controls({'controls.acoustic_damping.enabled': True,
+                      'controls.acoustic_damping.loss_factor': 0.1})
+    assert sim.controls['controls.acoustic_damping.loss_factor'] == 0.1
+    t, road = road_record(500, seed=6)
+    res = sim.run(t, road)
+    assert np.all(np.isfinite(res.wrench))
+    assert sim.variant.key[3] == 0.1
+
+
+def test_wheel_angle_grid(fresh, sim):
+    """
+    With tubes on, the nearest grid angle's variant is used and steps equal runs.
+
+    The grid of the tube combination has n = 360 / step angles; angles wrap modulo 2 pi.
+    """
+    sim.set_controls({'controls.secondary_cavities.enabled': True})
+    assert sim._angle_index(np.pi + 0.1) == 2 and sim._angle_index(2 * np.pi - 0.1) == 0
+    t, road = road_record(3000, seed=7)
+    angle = 2 * np.pi * 3.0 * t                     # 3 turns per second: 36 switches
+    res = sim.run(t, road, wheel_angle=angle)
+    sim.reset()
+    ys, _ = steps(sim, t, road, angle=angle)
+    assert rel(res.wrench, ys) < 1e-12
+    assert np.all(np.isfinite(res.wrench))
+
+
+def test_run_rejects_bad_arrays(fresh):
+    """Mismatched or non-numeric records raise InputError naming the argument."""
+    with pytest.raises(InputError, match='road'):
+        fresh.run(np.arange(5) / FS, np.zeros(4))
+    with pytest.raises(InputError, match='hub'):
+        fresh.run(np.arange(5) / FS, np.zeros(5), hub=np.zeros((5, 2)))

@@ -1,0 +1,687 @@
+"""
+The stepping engine shared by the node and by batch replay.
+
+A :class:`Simulator` holds the reduced modal state-space (``statespace.py``) of every
+control variant the node may switch to, and integrates road samples with the exact
+first-order-hold discretization of each interval. :meth:`Simulator.step` takes one
+sample (the node); :meth:`Simulator.run` takes a record and gives the same numbers,
+vectorised over runs of regularly spaced samples.
+
+Bad-input rules (one status per sample; ``docs/time-domain.md``):
+
+``ok``
+    Integrated normally.
+``rejected_nonfinite``
+    A stamp, height, hub displacement or wheel angle is NaN, infinite or not a number:
+    the sample is dropped, the state is unchanged, the wrench is the last one (zeros
+    before the first sample).
+``rejected_stamp``
+    The stamp is not later than the last accepted one (by at least 1 ns): dropped as
+    above.
+``reset_gap``
+    The interval exceeds ``max_gap_s``: the state is reset to the static equilibrium of
+    this sample's input, which becomes the new start (no transient is invented over
+    the gap).
+``loss_of_contact``
+    ``h_bar + eps <= 0`` with ``eps = road - hub``: the tire would leave the road. The
+    road input is replaced by ``hub - h_bar`` (the patch just touches: zero total
+    contact depth), the wrench is computed with it and the sample is flagged; a linear
+    model cannot describe the flight phase.
+
+Intervals are measured in whole nanoseconds (the resolution of ROS stamps), so that
+equal intervals share one cached discretization and :meth:`Simulator.run` reproduces
+:meth:`Simulator.step` exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import hashlib
+import math
+import threading
+from typing import Any, Dict, List, Mapping, Optional, Tuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tirecav_core.errors import InputError, ParameterError, TirecavError
+from tirecav_core.parameters import ModelConfig, REGISTRY
+from tirecav_core.statespace import ModalStateSpace
+
+#: The run-time parameters the simulator switches between.
+RUNTIME_CONTROLS = ('cavity.enabled', 'controls.secondary_cavities.enabled',
+                    'controls.acoustic_damping.enabled', 'controls.acoustic_damping.loss_factor')
+#: Step statuses; :attr:`BatchResult.status` holds their indices.
+STATUSES = ('ok', 'rejected_nonfinite', 'rejected_stamp', 'reset_gap', 'loss_of_contact')
+OK, REJECTED_NONFINITE, REJECTED_STAMP, RESET_GAP, LOSS_OF_CONTACT = range(5)
+#: Modes whose largest output contribution is below this share of the channel's response
+#: keep their state but no output row (``ModalStateSpace.reduce(rtol=...)``).
+SILENT_RTOL = 1e-9
+#: Resolution of the sample intervals [s] (ROS stamps count nanoseconds).
+NS = 1e-9
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """
+    Outcome of one sample.
+
+    Attributes
+    ----------
+    wrench : ndarray, shape (6,)
+        fx, fy, fz [N], mx, my, mz [N m] applied by the tire to the hub about the
+        spindle point, as a perturbation about :attr:`Simulator.preload`; always finite.
+    status : str
+        One of :data:`STATUSES`.
+    message : str
+        Explanation for any status other than ``ok`` (empty otherwise).
+
+    """
+
+    wrench: NDArray
+    status: str
+    message: str = ''
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """
+    Outcome of :meth:`Simulator.run`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        The stamps as given [s].
+    wrench : ndarray, shape (N, 6)
+        Wrench per sample (as in :class:`StepResult`) [N, N m].
+    status : ndarray of int8, shape (N,)
+        Index into :data:`STATUSES` per sample.
+    events : list of (int, str, str)
+        ``(index, status, message)`` for every sample whose status is not ``ok``.
+
+    """
+
+    t: NDArray
+    wrench: NDArray
+    status: NDArray
+    events: List[Tuple[int, str, str]] = field(default_factory=list)
+
+    def status_names(self) -> NDArray:
+        """Return the status of every sample as text."""
+        return np.asarray(STATUSES, dtype=object)[self.status]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """
+    One precomputed control variant.
+
+    Attributes
+    ----------
+    key : tuple
+        ``(cavity, tubes, damping, loss_factor or None, angle index or None)``.
+    angle_rad : float
+        Wheel angle the model was built at [rad].
+    modal : ModalStateSpace
+        Reduced continuous modal system.
+    preload : ndarray, shape (6,)
+        Static wrench of the model [N, N m].
+
+    """
+
+    key: tuple
+    angle_rad: float
+    modal: ModalStateSpace
+    preload: NDArray
+
+
+def _finite(value: Any) -> Optional[float]:
+    """Return ``float(value)`` if it is a finite real number, else None."""
+    if isinstance(value, bool):
+        return None
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+class Simulator:
+    """
+    Spindle wrench from road samples, one exact interval at a time.
+
+    Parameters
+    ----------
+    config : ModelConfig
+        Model and node configuration. Read: ``max_gap_s``, ``reduction.fmax_hz``,
+        ``reduction.angle_step_deg`` and the initial values of :data:`RUNTIME_CONTROLS`.
+    case : str
+        ``deformed`` (inputs road height and hub displacement [m]) or ``free`` (point
+        force [N] and hub displacement [m]; no contact rule).
+
+    Notes
+    -----
+    At construction every combination of ``cavity.enabled`` x
+    ``controls.secondary_cavities.enabled`` x ``controls.acoustic_damping.enabled`` is
+    built for the configured acoustic loss factor; variants that depend on the wheel
+    angle (tubes in a coupled cavity) are built on a grid of ``n = ceil(360 /
+    reduction.angle_step_deg)`` equally spaced angles and the nearest grid angle is
+    used (error bound in ``docs/time-domain.md``).
+
+    """
+
+    def __init__(self, config: ModelConfig, case: str = 'deformed', *,
+                 background: bool = True) -> None:
+        self._config = config
+        self._case = case
+        values = config.values
+        self.max_gap_s = float(values['max_gap_s'])
+        self.fmax_hz = float(values['reduction.fmax_hz'])
+        step = float(values['reduction.angle_step_deg'])
+        self.n_angles = int(math.ceil(360.0 / step - 1e-9))
+        self.angle_step_rad = 2.0 * math.pi / self.n_angles
+        self._lock = threading.Lock()
+        self._variants: Dict[tuple, Variant] = {}
+        self._angle_dependent: Dict[tuple, bool] = {}
+        self._modal_by_digest: Dict[bytes, ModalStateSpace] = {}
+        self._queue: List[tuple] = []
+        self._worker: Optional[threading.Thread] = None
+        self.background_errors: List[Tuple[tuple, str]] = []
+        self._background = background
+        self._controls = {
+            'cavity.enabled': config.cavity.enabled,
+            'controls.secondary_cavities.enabled': config.secondary_cavities.enabled,
+            'controls.acoustic_damping.enabled': config.acoustic_damping.enabled,
+            'controls.acoustic_damping.loss_factor': config.acoustic_damping.loss_factor,
+        }
+        self._h_bar = config.contact.static_depth if case == 'deformed' else None
+        self._last_angle = 0.0
+        self._prepare(config.acoustic_damping.loss_factor, all_combinations=True)
+        self._variant = self._lookup(self._controls, 0.0)
+        self._pending: Optional[Dict[str, Any]] = None
+        self.reset()
+
+    # ------------------------------------------------------------------ variants
+
+    def _combo_key(self, controls: Mapping[str, Any]) -> tuple:
+        damping = bool(controls['controls.acoustic_damping.enabled'])
+        loss = float(controls['controls.acoustic_damping.loss_factor']) if damping else None
+        return (bool(controls['cavity.enabled']),
+                bool(controls['controls.secondary_cavities.enabled']), damping, loss)
+
+    def _model(self, combo: tuple, angle_rad: float):
+        from tirecav_core.model import build_model
+        cavity, tubes, damping, loss = combo
+        changes = {'cavity.enabled': cavity, 'controls.secondary_cavities.enabled': tubes,
+                   'controls.acoustic_damping.enabled': damping}
+        if loss is not None:
+            changes['controls.acoustic_damping.loss_factor'] = loss
+        cfg = self._config.with_values(changes)
+        return build_model(cfg, case=self._case, wheel_angle_rad=angle_rad)
+
+    def _variant_of(self, key: tuple, model=None) -> Variant:
+        """Return the variant ``key`` (combo + angle index or None), building it if new."""
+        with self._lock:
+            hit = self._variants.get(key)
+        if hit is not None:
+            return hit
+        index = key[4]
+        angle = 0.0 if index is None else index * self.angle_step_rad
+        if model is None:
+            model = self._model(key[:4], angle)
+        digest = _digest(model.system)
+        with self._lock:
+            modal = self._modal_by_digest.get(digest)
+        if modal is None:
+            modal = ModalStateSpace.from_system(model.system).reduce(self.fmax_hz,
+                                                                     rtol=SILENT_RTOL)
+            with self._lock:
+                modal = self._modal_by_digest.setdefault(digest, modal)
+        variant = Variant(key=key, angle_rad=angle, modal=modal,
+                          preload=np.asarray(model.preload, dtype=float))
+        with self._lock:
+            return self._variants.setdefault(key, variant)
+
+    def _prepare(self, loss: float, all_combinations: bool) -> None:
+        """
+        Make the variants with acoustic loss factor ``loss`` (and, first, all others).
+
+        The variant of the current controls is built here; the other combinations and
+        the wheel-angle grids follow in a background thread when ``background`` is set
+        (a step or a switch that needs a variant not built yet builds it itself, so
+        results never depend on timing), otherwise here as well. A combination depends
+        on the wheel angle when its tubes open into a coupled cavity.
+        """
+        combos = []
+        for cavity in (True, False):
+            for tubes in (True, False):
+                combos.append((cavity, tubes, True, float(loss)))
+                if all_combinations:
+                    combos.append((cavity, tubes, False, None))
+        current = self._combo_key(self._controls)
+        combos.sort(key=lambda c: c != current)
+        todo = []
+        grids = []
+        for combo in combos:
+            dependent = bool(combo[0] and combo[1] and self.n_angles > 1)
+            with self._lock:
+                self._angle_dependent[combo] = dependent
+            todo.append(combo + ((0,) if dependent else (None,)))
+            if dependent:
+                grids += [combo + (j,) for j in _grid_order(self.n_angles)[1:]]
+        first = todo.pop(0) if all_combinations else None
+        if first is not None:
+            self._variant_of(first)
+        todo += grids
+        if not self._background:
+            for key in todo:
+                self._variant_of(key)
+            return
+        with self._lock:
+            self._queue.extend(todo)
+            start = self._worker is None
+            if start:
+                self._worker = threading.Thread(target=self._work, daemon=True,
+                                                name='tirecav-variants')
+        if start:
+            self._worker.start()
+
+    def _work(self) -> None:
+        """Build queued grid variants (background thread)."""
+        while True:
+            with self._lock:
+                if not self._queue:
+                    self._worker = None
+                    return
+                key = self._queue.pop(0)
+            try:
+                self._variant_of(key)
+            except (TirecavError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                # left for the step that needs it, which raises in the caller's thread
+                self.background_errors.append((key, str(exc)))
+
+    def wait_ready(self, timeout: Optional[float] = None) -> bool:
+        """
+        Wait until every queued variant is built; return whether it finished in time.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            Longest wait [s] (None: no limit).
+
+        """
+        with self._lock:
+            worker = self._worker
+        if worker is not None:
+            worker.join(timeout)
+            return not worker.is_alive()
+        return True
+
+    def prepare_loss_factor(self, value: float) -> None:
+        """
+        Assemble the variants for a new acoustic loss factor (off the hot path).
+
+        Call it from any thread before :meth:`set_controls` switches to the value;
+        :meth:`step` keeps running on the current variant meanwhile.
+
+        Parameters
+        ----------
+        value : float
+            ``controls.acoustic_damping.loss_factor`` [-].
+
+        """
+        value = REGISTRY['controls.acoustic_damping.loss_factor'].validate(value)
+        combo = self._combo_key(dict(self._controls, **{
+            'controls.acoustic_damping.enabled': True,
+            'controls.acoustic_damping.loss_factor': value}))
+        with self._lock:
+            known = combo in self._angle_dependent
+        if not known:
+            self._prepare(value, all_combinations=False)
+        # the variant the switch will use first is ready when this returns
+        self._lookup(dict(self._controls, **{'controls.acoustic_damping.enabled': True,
+                                             'controls.acoustic_damping.loss_factor': value}),
+                     self._last_angle)
+
+    def _angle_index(self, angle_rad: float) -> int:
+        """Return the nearest grid index of a wheel angle [rad]."""
+        return int(round(angle_rad / self.angle_step_rad)) % self.n_angles
+
+    def _lookup(self, controls: Mapping[str, Any], angle_rad: float) -> Variant:
+        combo = self._combo_key(controls)
+        if self._angle_dependent[combo]:
+            return self._variant_of(combo + (self._angle_index(angle_rad),))
+        return self._variant_of(combo + (None,))
+
+    @property
+    def variants(self) -> Mapping[tuple, Variant]:
+        """Return the precomputed variants by key (read-only view)."""
+        return dict(self._variants)
+
+    # ------------------------------------------------------------------ controls
+
+    @property
+    def controls(self) -> Mapping[str, Any]:
+        """Return the values of the four run-time parameters (as last set)."""
+        return dict(self._controls)
+
+    @property
+    def preload(self) -> NDArray:
+        """Return the static wrench on the hub, shape (6,) [N, N m]."""
+        return self._variant.preload.copy()
+
+    @property
+    def variant(self) -> Variant:
+        """Return the variant in use."""
+        return self._variant
+
+    def set_controls(self, values: Mapping[str, Any]) -> None:
+        """
+        Change run-time controls; the change takes effect at the next step.
+
+        States of coordinates present in both variants are carried over through the
+        physical coordinates of the assembled systems; coordinates only in the new
+        variant start at their static equilibrium.
+
+        Parameters
+        ----------
+        values : mapping
+            Some of :data:`RUNTIME_CONTROLS` with their new values.
+
+        Raises
+        ------
+        ParameterError
+            For an unknown name or an invalid value; nothing changes then.
+
+        """
+        new = dict(self._controls)
+        for name, value in values.items():
+            if name not in RUNTIME_CONTROLS:
+                raise ParameterError(name, f'not a run-time control; expected one of '
+                                     f'{", ".join(RUNTIME_CONTROLS)}')
+            new[name] = REGISTRY[name].validate(value)
+        if new['controls.acoustic_damping.enabled']:
+            self.prepare_loss_factor(new['controls.acoustic_damping.loss_factor'])
+        self._controls = new
+        target = self._lookup(new, self._last_angle)   # built now if not ready yet
+        if self._t is None:
+            self._variant = target
+            self._pending = None
+        else:
+            self._pending = new
+
+    def _switch(self, target: Variant) -> None:
+        """Carry the state of the current variant over to ``target``."""
+        old = self._variant
+        if target.modal is old.modal:
+            self._variant = target
+            return
+        if self._t is not None:
+            self._q = map_state(old.modal, target.modal, self._q, self._u, self._du)
+        self._variant = target
+
+    # ------------------------------------------------------------------ stepping
+
+    def reset(self) -> None:
+        """Forget the state: the next accepted sample starts at static equilibrium."""
+        self._t: Optional[float] = None
+        self._q: Optional[NDArray] = None
+        self._u: Optional[NDArray] = None
+        self._du: Optional[NDArray] = None
+        self._y = np.zeros(len(self._variant.modal.output_names))
+
+    def _inputs(self, road: float, hub: float) -> Tuple[NDArray, int, str]:
+        """Return the (clipped) input vector, status and message of valid numbers."""
+        if self._h_bar is not None and self._h_bar + (road - hub) <= 0.0:
+            clipped = hub - self._h_bar
+            msg = (f'loss of contact: h_bar + road - hub = {self._h_bar + road - hub:.6g} m '
+                   f'<= 0; road clipped from {road:.6g} m to {clipped:.6g} m')
+            return np.array([clipped, hub]), LOSS_OF_CONTACT, msg
+        return np.array([road, hub]), OK, ''
+
+    def step(self, t: float, road: float, hub: float = 0.0,
+             wheel_angle: float = 0.0) -> StepResult:
+        """
+        Integrate one sample.
+
+        Parameters
+        ----------
+        t : float
+            Stamp [s] (seconds since any fixed origin; keep it small enough that
+            nanoseconds are resolved, e.g. relative to the first sample).
+        road : float
+            Road height under the patch [m] (``free`` case: point force [N]).
+        hub : float
+            Hub vertical displacement [m].
+        wheel_angle : float
+            Wheel angle phi [rad] (positive rolling forward).
+
+        Returns
+        -------
+        StepResult
+
+        """
+        vals = [_finite(v) for v in (t, road, hub, wheel_angle)]
+        if any(v is None for v in vals):
+            names = [n for n, v in zip(('stamp', 'road', 'hub', 'wheel_angle'), vals)
+                     if v is None]
+            bad = ', '.join(f'{n}={x!r}' for n, x in zip(
+                ('stamp', 'road', 'hub', 'wheel_angle'), (t, road, hub, wheel_angle))
+                if n in names)
+            return StepResult(self._y.copy(), STATUSES[REJECTED_NONFINITE],
+                              f'not a finite number: {bad}')
+        t, road, hub, angle = vals
+        self._last_angle = angle
+        dt_ns = None
+        if self._t is not None:
+            dt_ns = int(round((t - self._t) / NS))
+            if dt_ns <= 0:
+                return StepResult(self._y.copy(), STATUSES[REJECTED_STAMP],
+                                  f'stamp {t!r} s is not later than the last accepted '
+                                  f'stamp {self._t!r} s')
+        u, code, msg = self._inputs(road, hub)
+        if self._pending is not None:
+            controls, self._pending = self._pending, None
+            self._switch(self._lookup(controls, angle))
+        else:
+            self._switch(self._lookup(self._controls, angle))
+        modal = self._variant.modal
+        if dt_ns is not None and dt_ns * NS > self.max_gap_s:
+            gap = (f'interval {dt_ns * NS:.6g} s > max_gap_s {self.max_gap_s:g} s: state '
+                   'reset to the static equilibrium')
+            msg = gap + ('; ' + msg if msg else '')
+            code = RESET_GAP
+            dt_ns = None
+        if dt_ns is None:
+            q = modal.equilibrium(u)
+            y = modal.output(q, u)
+            self._du = np.zeros_like(u)
+        else:
+            dt = dt_ns * NS
+            disc = modal.discretize(dt)
+            q = disc.phi * self._q + disc.beta0 @ self._u + disc.beta1 @ u
+            y = disc.output(q, u)
+            self._du = (u - self._u) / dt
+        self._t, self._q, self._u, self._y = t, q, u, y
+        return StepResult(y.copy(), STATUSES[code], msg)
+
+    def run(self, t: NDArray, road: NDArray, hub: Optional[NDArray] = None,
+            wheel_angle: Optional[NDArray] = None) -> BatchResult:
+        """
+        Integrate a record; the same numbers as :meth:`step` called sample by sample.
+
+        Runs of accepted samples with one interval and one variant are simulated with
+        :meth:`tirecav_core.statespace.DiscreteModal.simulate`; the simulator's state
+        afterwards is the state after the last accepted sample, as with :meth:`step`.
+
+        Parameters
+        ----------
+        t, road : array_like, shape (N,)
+            Stamps [s] and road heights [m] (``free``: forces [N]).
+        hub, wheel_angle : array_like, shape (N,), optional
+            Hub displacements [m] and wheel angles [rad] (default zero).
+
+        Returns
+        -------
+        BatchResult
+
+        """
+        t = _as_record('t', t)
+        N = t.size
+        road = _as_record('road', road, N)
+        hub = np.zeros(N) if hub is None else _as_record('hub', hub, N)
+        angle = (np.zeros(N) if wheel_angle is None
+                 else _as_record('wheel_angle', wheel_angle, N))
+        wrench = np.empty((N, len(self._variant.modal.output_names)))
+        status = np.zeros(N, dtype=np.int8)
+        events: List[Tuple[int, str, str]] = []
+        finite = np.isfinite(t) & np.isfinite(road) & np.isfinite(hub) & np.isfinite(angle)
+        n = 0
+        while n < N:
+            # a run needs: no pending switch, a valid previous sample, then samples that
+            # are finite, advance by one common interval <= max_gap_s, keep the variant
+            if self._pending is not None or self._t is None or not finite[n]:
+                self._record(n, self.step(t[n], road[n], hub[n], angle[n]), wrench,
+                             status, events)
+                n += 1
+                continue
+            dt_ns = int(round((t[n] - self._t) / NS))
+            if dt_ns <= 0 or dt_ns * NS > self.max_gap_s:
+                self._record(n, self.step(t[n], road[n], hub[n], angle[n]), wrench,
+                             status, events)
+                n += 1
+                continue
+            end = self._run_end(t, finite, angle, n, dt_ns)
+            if end - n < 2:
+                self._record(n, self.step(t[n], road[n], hub[n], angle[n]), wrench,
+                             status, events)
+                n += 1
+                continue
+            self._run_block(t, road, hub, angle, n, end, dt_ns, wrench, status, events)
+            n = end
+        return BatchResult(t=t, wrench=wrench, status=status, events=events)
+
+    def _run_end(self, t: NDArray, finite: NDArray, angle: NDArray, n: int,
+                 dt_ns: int) -> int:
+        """Return the end (exclusive) of the regular run starting at sample ``n``."""
+        N = t.size
+        combo = self._combo_key(self._controls)
+        dependent = self._angle_dependent[combo]
+        stop = N
+        bad = np.flatnonzero(~finite[n:])
+        if bad.size:
+            stop = n + int(bad[0])
+        if stop - n < 2:
+            return stop
+        steps = np.rint(np.diff(np.concatenate([[self._t], t[n:stop]])) / NS)
+        irregular = np.flatnonzero(steps != dt_ns)
+        if irregular.size:
+            stop = n + int(irregular[0])
+        if dependent and stop > n:
+            idx = np.rint(angle[n:stop] / self.angle_step_rad).astype(np.int64) % self.n_angles
+            change = np.flatnonzero(idx != idx[0])
+            if change.size:
+                stop = n + int(change[0])
+        return stop
+
+    def _run_block(self, t, road, hub, angle, n, end, dt_ns, wrench, status, events) -> None:
+        """Simulate the regular run ``n:end`` in one batch."""
+        self._switch(self._lookup(self._controls, float(angle[n])))
+        modal = self._variant.modal
+        dt = dt_ns * NS
+        disc = modal.discretize(dt)
+        u = np.column_stack([road[n:end], hub[n:end]])
+        code = np.zeros(end - n, dtype=np.int8)
+        if self._h_bar is not None:
+            lost = self._h_bar + (u[:, 0] - u[:, 1]) <= 0.0
+            if np.any(lost):
+                for k in np.flatnonzero(lost):
+                    uk, c, msg = self._inputs(float(u[k, 0]), float(u[k, 1]))
+                    u[k] = uk
+                    code[k] = c
+                    events.append((n + int(k), STATUSES[c], msg))
+        # the first row is the previous accepted sample (state and input known)
+        uu = np.vstack([self._u[None], u])
+        y, q = disc.simulate(uu, q0=self._q, return_state=True)
+        wrench[n:end] = y[1:]
+        status[n:end] = code
+        self._t = float(t[end - 1])
+        self._last_angle = float(angle[end - 1])
+        self._q = q
+        self._du = (uu[-1] - uu[-2]) / dt
+        self._u = uu[-1].copy()
+        self._y = y[-1].copy()
+
+    def _record(self, n: int, result: StepResult, wrench: NDArray, status: NDArray,
+                events: list) -> None:
+        wrench[n] = result.wrench
+        code = STATUSES.index(result.status)
+        status[n] = code
+        if code != OK:
+            events.append((n, result.status, result.message))
+
+
+def _as_record(name: str, values: Any, n: Optional[int] = None) -> NDArray:
+    """Return a 1-D float array, or raise InputError naming the argument."""
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f'run: {name} must be an array of numbers') from None
+    if arr.ndim != 1:
+        raise InputError(f'run: {name} must be one-dimensional, got shape {arr.shape}')
+    if n is not None and arr.size != n:
+        raise InputError(f'run: {name} has {arr.size} samples, expected {n} (as t)')
+    return arr
+
+
+def _grid_order(n: int) -> List[int]:
+    """Return grid indices 0, 1, n-1, 2, n-2, ...: nearest to wheel angle 0 first."""
+    order = [0]
+    for k in range(1, n // 2 + 1):
+        order.append(k)
+        if n - k != k:
+            order.append(n - k)
+    return order
+
+
+def _digest(system) -> bytes:
+    """Return a digest of an AssembledSystem's matrices and labels (identical systems)."""
+    h = hashlib.sha256()
+    for k in ('M', 'C', 'K', 'K_loss', 'B', 'B_acc', 'Cx', 'D'):
+        a = np.ascontiguousarray(getattr(system, k), dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update('\n'.join(system.state_labels + system.input_names
+                       + system.output_names).encode())
+    return h.digest()
+
+
+def _same_assembly(a, b) -> bool:
+    """Return whether two AssembledSystems have identical matrices and labels."""
+    if a.state_labels != b.state_labels:
+        return False
+    return all(np.array_equal(getattr(a, k), getattr(b, k))
+               for k in ('M', 'C', 'K', 'K_loss', 'B', 'B_acc', 'Cx', 'D'))
+
+
+def map_state(old: ModalStateSpace, new: ModalStateSpace, q: NDArray, u: NDArray,
+              du: NDArray) -> NDArray:
+    """
+    Carry a modal state from one variant to another through the physical coordinates.
+
+    ``(x, x')`` of the old system at input ``u`` (slope ``du`` [1/s] of the current
+    interval) are copied coordinate by coordinate (matched by state label); coordinates
+    only in the new system take their static equilibrium under ``u``. Returns the new
+    modal state.
+    """
+    x_old, xd_old = old.to_physical(q, u, du)
+    if old.state_labels == new.state_labels:
+        return new.from_physical(x_old, xd_old, u, du)
+    x_new, xd_new = new.to_physical(new.equilibrium(u), u, np.zeros_like(u))
+    index = {label: i for i, label in enumerate(old.state_labels)}
+    for j, label in enumerate(new.state_labels):
+        i = index.get(label)
+        if i is not None:
+            x_new[j] = x_old[i]
+            xd_new[j] = xd_old[i]
+    return new.from_physical(x_new, xd_new, u, du)
