@@ -89,11 +89,18 @@ def test_tube_alone_is_a_quarter_wave_resonator(modes, count):
 
 def test_residual_mass_makes_few_tube_modes_converge():
     """The truncated-mode mass: 4 modes give the first resonance of 64 modes to 0.02 %."""
-    f4 = _resonances_hz(_tube(screen__model='none', modes=4))[0]
+    tube4 = _tube(screen__model='none', modes=4)
+    f4 = _resonances_hz(tube4)[0]
     f64 = _resonances_hz(_tube(screen__model='none', modes=50))[0]
-    # Without the correction 4 modes miss by about 5 % (tail sum of 2 x^2 / (x^2 - i^2
-    # pi^2) at x = pi / 2); with it the error is the next order, ~2e-4.
+    M, _, K = tube4.matrices()
+    M[-1, -1] -= tube4.area * tube4.residual_mass          # the same 4 modes, no correction
+    f4_plain = np.sort(np.sqrt(linalg.eigvals(K, M).real))[0] / (2.0 * math.pi)
+    print(f'\nfirst resonance: 4 modes {f4:.3f} Hz, 50 modes {f64:.3f} Hz, 4 modes without '
+          f'the residual mass {f4_plain:.3f} Hz ({100 * (f4_plain / f64 - 1):+.2f} %)')
+    # Without the correction 4 modes miss by several % (the tail of 2 x^2 / (x^2 - i^2
+    # pi^2) at x = pi / 2); with it the error is the next order (measured 1e-4).
     assert f4 == pytest.approx(f64, rel=3e-4)
+    assert abs(f4_plain / f64 - 1.0) > 0.01
     tube = _tube(modes=4)
     head = sum(1.0 / i ** 2 for i in range(1, 5))
     # Closed form: the whole column has rho L / 3 = (2 rho L / pi^2) pi^2 / 6.
