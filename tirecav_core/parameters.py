@@ -111,6 +111,9 @@ class ParameterSpec:
         return self._number(value, float if self.kind == 'float' else int)
 
     def _number(self, value: Any, typ: type) -> Any:
+        if isinstance(value, str) and _NUMBER.fullmatch(value.strip()):
+            # YAML 1.1 (PyYAML) reads '75.0e6' as text; ROS 2 reads it as a double.
+            value = float(value)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(
                 self.name, f'expected a number in {self.range_text()}, got {value!r}')
@@ -126,6 +129,9 @@ class ParameterSpec:
             raise ParameterError(
                 self.name, f'out of range: expected {self.range_text()}, got {value!r}')
         return x
+
+
+_NUMBER = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?')
 
 
 def _fmt(x: float) -> str:

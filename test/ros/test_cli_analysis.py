@@ -1,0 +1,89 @@
+"""The analysis command line: modes, frf, static (subprocess, as a user runs it)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tirecav_core.model import build_model
+from tirecav_core.parameters import ModelConfig
+
+EXE = os.path.join(os.path.dirname(sys.executable), 'tirecav')
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def run(*args, check=True):
+    proc = subprocess.run([EXE, *args], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_modes_json():
+    """JSON modal table: keys, sorting, types."""
+    rows = json.loads(run('modes', '--fmax', '400', '--json').stdout)
+    assert rows and set(rows[0]) == {'m', 'n', 'family', 'type', 'freq_hz'}
+    freqs = [r['freq_hz'] for r in rows]
+    assert freqs == sorted(freqs) and max(freqs) <= 400.0
+    assert {r['family'] for r in rows} == {'cos', 'sin'}
+    assert {r['type'] for r in rows} <= {'radial', 'tangential', 'axial'}
+
+
+@pytest.mark.parametrize('extra, case, inp, cavity', [
+    (['--case', 'free'], 'free', 'force', True),
+    (['--case', 'free', '--no-cavity'], 'free', 'force', False),
+    (['--case', 'deformed', '--input', 'hub'], 'deformed', 'hub', True),
+], ids=['free', 'free-vacuo', 'deformed-hub'])
+def test_frf_json_matches_engine(extra, case, inp, cavity):
+    """The JSON FRF is the engine's FRF, in [re, im] pairs per wrench component."""
+    data = json.loads(run('frf', *extra, '--fmin', '100', '--fmax', '300', '--df', '50',
+                          '--json').stdout)
+    f = np.array(data['freq_hz'])
+    np.testing.assert_allclose(f, [100, 150, 200, 250, 300])
+    cfg = ModelConfig.default().replace(cavity__enabled=cavity)
+    H = build_model(cfg, case).system.frf(f, inputs=[inp])[:, :, 0]
+    for i, name in enumerate(('fx', 'fy', 'fz', 'mx', 'my', 'mz')):
+        got = np.array(data[name])
+        np.testing.assert_allclose(got[:, 0] + 1j * got[:, 1], H[:, i], rtol=1e-9,
+                                   atol=1e-9 * np.abs(H).max())
+
+
+def test_frf_csv_and_plot(tmp_path):
+    """CSV columns and a PNG are written where asked."""
+    csv_path, png = tmp_path / 'frf.csv', tmp_path / 'frf.png'
+    run('frf', '--case', 'free', '--fmax', '50', '--df', '10', '--csv', str(csv_path),
+        '--plot', str(png))
+    header = csv_path.read_text().splitlines()[0].split(',')
+    assert header[0] == 'freq_hz' and 'fz_re' in header and 'mz_im' in header
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_static_json():
+    """Static contact figures as JSON."""
+    data = json.loads(run('static', '--json').stdout)
+    assert data['patch_half_angle_deg'] == pytest.approx(14.4068, abs=1e-3)
+    assert data['wheel_load_n'] == pytest.approx(data['contact_force_n'], rel=0.005)
+
+
+@pytest.mark.parametrize('args, name', [
+    (['modes', '-p', 'tire.poisson_ratio:=0.6'], 'tire.poisson_ratio'),
+    (['modes', '-p', 'tire.rim_radius:=0.4'], 'tire.rim_radius'),
+    (['modes', '-p', 'tire.widht:=0.2'], 'tire.widht'),
+    (['modes', '--config', '/nonexistent.yaml'], '--config'),
+    (['frf', '--fmin', '10', '--fmax', '5'], '--fmax'),
+    (['frf', '--case', 'free', '--input', 'road'], '--input'),
+    (['static', '-p', 'contact.static_depth:=0.2'], 'contact.static_depth'),
+    (['frf', '--case', 'deformed', '-p', 'contact.static_depth:=.nan'],
+     'contact.static_depth'),
+], ids=['nu', 'rim', 'unknown', 'file', 'band', 'input', 'depth', 'nan-depth'])
+def test_errors_exit_2_with_one_line(args, name):
+    """Bad input: status 2, one line on stderr naming the parameter, no traceback."""
+    proc = run(*args, check=False)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and name in lines[0], proc.stderr
+    assert 'Traceback' not in proc.stderr
