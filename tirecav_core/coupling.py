@@ -146,6 +146,10 @@ class CavityBlock:
         Static-correction wrench per unit uniform pressure [N/Pa, N m/Pa].
     volume : float
         Air volume V [m^3].
+    uniform_input : ndarray, shape (n_in,)
+        Uniform pressure per unit input from the held patch's volume change [Pa/m], in
+        the builder's input order: ``P_0 = -gas_stiffness (s0 . q) + uniform_input . u``
+        (zeros for the free tire).
 
     """
 
@@ -155,6 +159,7 @@ class CavityBlock:
     s0: NDArray
     uniform_output: NDArray
     volume: float
+    uniform_input: NDArray = None
 
 
 def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case: str,
@@ -192,6 +197,7 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
     R = structure.residual_output(S_basis)                       # (6, n_cav)
 
     # Gas spring of the (0,0,0) mode: stiffness on the shell, plus the patch-driven part.
+    uniform_input = np.zeros(len(builder.input_names))
     for k in np.flatnonzero(static):
         volume = modes.norm[k]
         g = rc2 / volume
@@ -204,6 +210,8 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
             builder.add_input('structure', 'hub', force=g * s0 * dv)
             d_col = -g * R[:, k] * dv
             builder.add_feedthrough(np.column_stack([d_col, -d_col]))
+            uniform_input[0] += -g * dv
+            uniform_input[1] += g * dv
 
     dyn = ~static
     cav = modes.select(np.flatnonzero(dyn))
@@ -228,4 +236,4 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
     k0 = int(np.flatnonzero(static)[0])
     return CavityBlock(modes=modes, dynamic=cav, gas_stiffness=rc2 / modes.norm[k0],
                        s0=S_dyn[:, k0].copy(), uniform_output=R[:, k0].copy(),
-                       volume=float(modes.norm[k0]))
+                       volume=float(modes.norm[k0]), uniform_input=uniform_input)
