@@ -74,8 +74,8 @@ def test_tube_alone_is_a_quarter_wave_resonator(modes, count):
     print(f'\nN = {modes}: resonances {np.round(f[:count], 3)} Hz, '
           f'c (2i+1) / (4 (L + delta)) = {np.round(ideal, 3)} Hz, '
           f'delta = {1e3 * tube.end_correction:.2f} mm')
-    # The brief: 0.5 %. The lumped end mass differs from L + delta at O((k delta)^2):
-    # 0.02 % for i = 0, 0.3 % for i = 3 at r = 0.02 m.
+    # Tolerance of the issue (Cavity-resonance controls): 0.5 %. The lumped end mass
+    # differs from L + delta at O((k delta)^2): 0.02 % for i = 0, 0.3 % for i = 3 here.
     np.testing.assert_allclose(f[:count], ideal, rtol=5e-3)
     # Against the exact continuous solution with the same end mass: after the
     # residual-mass correction the truncation error is of relative order
