@@ -159,6 +159,27 @@ def parameter_table() -> str:
     return '\n'.join(rows) + '\n'
 
 
+def update_parameter_table(path: str) -> bool:
+    """
+    Replace the generated parameter table of a Markdown file (docs/node.md).
+
+    The table sits between ``<!-- parameters:begin ... -->`` and
+    ``<!-- parameters:end -->``; returns whether the file changed.
+    """
+    with open(path, encoding='utf-8') as f:
+        text = f.read()
+    try:
+        begin = text.index('-->', text.index('<!-- parameters:begin')) + 4
+        end = text.index('<!-- parameters:end -->')
+    except ValueError:
+        raise InputError(f'{path}: no <!-- parameters:begin/end --> markers') from None
+    new = text[:begin] + parameter_table() + text[end:]
+    if new != text:
+        with open(path, 'w', encoding='utf-8') as f:
+            f.write(new)
+    return new != text
+
+
 class InputStatistics:
     """
     Counters and step timing of the ``road_height`` stream (plain Python, no ROS).
@@ -351,7 +372,7 @@ class SpindleLoadsNode(Node):
             simulator = Simulator(config, case='deformed')
         else:
             theirs = getattr(simulator, 'config', None) or getattr(simulator, '_config', None)
-            if theirs != config:
+            if theirs is None or dict(theirs.values) != dict(config.values):
                 raise ParameterError('simulator', 'was built from other parameters than '
                                      "the node's")
             simulator.reset()

@@ -4,7 +4,7 @@ from typing import List, Sequence
 
 import pytest
 
-from ros_harness import next_domain_id, NodeProcess, Ros, ros_env
+from ros_harness import next_domain_id, NodeProcess, Ros, ros_env, SMALL, write_params
 
 
 @pytest.fixture
@@ -33,3 +33,9 @@ def start_process(domain_id, tmp_path):
     yield start
     for p in started:
         p.stop()
+
+
+@pytest.fixture(scope='session')
+def small_params(tmp_path_factory):
+    """Return a parameters file (section ``/**``) with the coarse SMALL mode set."""
+    return write_params(str(tmp_path_factory.mktemp('params') / 'small.yaml'), SMALL)

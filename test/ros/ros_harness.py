@@ -28,7 +28,36 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_HOME', os.path.join(REPO, '.ros'))
 os.makedirs(os.environ['ROS_HOME'], exist_ok=True)
 
+#: Longest wait for a node process to come up: it builds its model first (seconds on a
+#: quiet machine, much longer on a loaded one) [s].
+STARTUP_TIMEOUT_S = 180.0
+
+#: A coarse mode set for the tests of plumbing (topics, parameters, bad input), whose
+#: simulator builds in about a second; the physics tests use the full default model.
+#: A 90 degree wheel-angle grid keeps the background assembly of the rotating-tube
+#: variants short.
+SMALL = {'model.max_axial_order': 3, 'model.max_circ_order': 6,
+         'model.structure_fmax_hz': 600.0, 'model.cavity_fmax_hz': 600.0,
+         'model.cavity_max_circ_order': 4, 'model.contact_points': 8,
+         'model.residual_axial_order': 200, 'reduction.fmax_hz': 500.0,
+         'reduction.angle_step_deg': 90.0}
+
 _DOMAIN_COUNTER = itertools.count()
+
+
+def write_params(path: str, values: Dict[str, object], node: str = '/**') -> str:
+    """Write flat dotted ``values`` as a ROS 2 parameters file for ``node``; return the path."""
+    import yaml
+    tree: Dict = {}
+    for name, value in values.items():
+        *groups, key = name.split('.')
+        branch = tree
+        for g in groups:
+            branch = branch.setdefault(g, {})
+        branch[key] = value
+    with open(path, 'w', encoding='utf-8') as f:
+        yaml.safe_dump({node: {'ros__parameters': tree}}, f)
+    return str(path)
 
 
 def next_domain_id() -> int:
@@ -141,7 +170,7 @@ class Wheel:
         self.describe_client = node.create_client(DescribeParameters,
                                                   f'{fqn}/describe_parameters')
 
-    def handshake(self, timeout: float = TIMEOUT_S) -> None:
+    def handshake(self, timeout: float = STARTUP_TIMEOUT_S) -> None:
         """Wait until the node's inputs, outputs and parameter services are matched."""
         probe = self.ros.probe
         self.ros.spin_until(
@@ -196,8 +225,6 @@ class Wheel:
                 self.ros.spin_until(lambda: i - (len(self.wrenches) - base) < window // 2,
                                     timeout, f'outputs of {self.road_topic} (sample {i})')
             self.road_pub.publish(road_msg(int(stamp), float(z)))
-            if i % 50 == 0:
-                self.ros.spin_once(0.0)
         n = len(stamps_ns)
         self.ros.spin_until(lambda: len(self.wrenches) - base >= n, timeout,
                             f'all {n} outputs of {self.road_topic}')
@@ -234,7 +261,11 @@ class Wheel:
 
 class Ros:
     """
-    One test's ROS world: a Context in its own domain, an executor and a probe node.
+    One test's ROS world: a Context in its own domain, a probe node, spinning executors.
+
+    Every node spins in its own executor on its own thread (``executor.spin()``, which
+    waits in C and takes several ready callbacks per wait), so the test's main thread
+    only publishes and polls; conditions are waited for with :meth:`spin_until`.
 
     Attributes
     ----------
@@ -249,55 +280,71 @@ class Ros:
 
     """
 
+    POLL_S = 0.0005
+
     def __init__(self, domain_id: int) -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
 
         from diagnostic_msgs.msg import DiagnosticArray
         self.domain_id = domain_id
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self._spinning: List = []
         self.probe = rclpy.create_node('probe', context=self.context)
-        self.executor.add_node(self.probe)
-        self.nodes = [self.probe]
         self.diagnostics: List = []
         self.probe.create_subscription(DiagnosticArray, '/diagnostics',
                                        self.diagnostics.append, 100)
+        self.add_node(self.probe)
 
     def add_node(self, node) -> None:
-        """Spin ``node`` in this harness's executor (an in-process node under test)."""
-        self.executor.add_node(node)
-        self.nodes.append(node)
+        """Spin ``node`` in an executor of its own, on a thread of its own."""
+        import threading
+
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(node)
+        thread = threading.Thread(target=self._spin, args=(executor,), daemon=True,
+                                  name=f'spin-{node.get_name()}')
+        self._spinning.append((node, executor, thread))
+        thread.start()
+
+    @staticmethod
+    def _spin(executor) -> None:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
 
     def wheel(self, namespace: str = '') -> Wheel:
         """Return a probe view of the node in ``namespace``."""
         return Wheel(self, namespace)
 
-    def spin_once(self, timeout: float = 0.01) -> None:
-        """Execute at most one ready callback."""
-        self.executor.spin_once(timeout_sec=timeout)
+    def spin_once(self, timeout: float = 0.0) -> None:
+        """Let the executor threads run for ``timeout`` [s] (at least one poll period)."""
+        time.sleep(max(timeout, self.POLL_S))
 
     def spin_for(self, duration: float) -> None:
-        """Spin for ``duration`` [s] of wall time."""
-        end = time.monotonic() + duration
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+        """Let the executor threads run for ``duration`` [s] of wall time."""
+        time.sleep(duration)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float = TIMEOUT_S,
                    what: str = 'condition') -> None:
-        """Spin until ``predicate()`` holds; fail the test after ``timeout`` [s]."""
+        """Wait until ``predicate()`` holds; fail the test after ``timeout`` [s]."""
         end = time.monotonic() + timeout
         while not predicate():
             if time.monotonic() > end:
                 raise AssertionError(f'timed out after {timeout:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.01)
+            time.sleep(self.POLL_S)
 
     def close(self) -> None:
-        """Destroy the nodes and shut the context down."""
+        """Stop the executors, destroy the nodes and shut the context down."""
         import rclpy
-        self.executor.shutdown(timeout_sec=1.0)
-        for node in self.nodes:
+        for _, executor, _ in self._spinning:
+            executor.shutdown(timeout_sec=2.0)
+        for _, _, thread in self._spinning:
+            thread.join(timeout=5.0)
+        for node, _, _ in self._spinning:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)

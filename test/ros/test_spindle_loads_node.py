@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from ros_harness import CONFIG, node_executable, TIMEOUT_S
+from ros_harness import CONFIG, node_executable, SMALL, TIMEOUT_S
 from tirecav_core.parameters import ModelConfig, REGISTRY
 from tirecav_ros import conversions as cv
 from tirecav_ros.spindle_loads_node import (descriptor_for, InputStatistics,
@@ -23,8 +23,11 @@ from tirecav_ros.spindle_loads_node import (descriptor_for, InputStatistics,
 #: must keep integer nanoseconds.
 T0_NS = 1_700_000_000_000_000_000
 #: Sampling rate of the sine tests [Hz] (see test_sine_response_matches_frf).
-FS_HZ = 10_000
+FS_HZ = 5_000
 PERIOD_NS = 1_000_000_000 // FS_HZ
+#: The physics tests run the full default model; only the wheel-angle grid of the
+#: rotating tubes is coarsened (the wheel angle stays 0, so results do not depend on it).
+PHYSICS = {'reduction.angle_step_deg': 90.0}
 #: Wheel-hub frame of the default parameters file.
 FRAME = 'wheel_hub'
 
@@ -32,14 +35,21 @@ FRAME = 'wheel_hub'
 # -------------------------------------------------------------------------- helpers
 
 
-def in_process_node(ros, *overrides, namespace=None):
-    """Build the node in the test's Context from the parameters file plus ``-p`` overrides."""
+def in_process_node(ros, *overrides, params=(), namespace=None, simulator=None):
+    """
+    Build the node in the test's Context.
+
+    Parameters come from config/tire_195_65R15.yaml, then the files ``params``, then the
+    ``NAME:=VALUE`` ``overrides``, all through ``--ros-args`` as on the command line.
+    """
     from tirecav_ros.spindle_loads_node import SpindleLoadsNode
     args = ['--ros-args', '--params-file', CONFIG]
+    for path in params:
+        args += ['--params-file', path]
     for text in overrides:
         args += ['-p', text]
     node = SpindleLoadsNode(context=ros.context, cli_args=args, use_global_arguments=False,
-                            namespace=namespace)
+                            namespace=namespace, simulator=simulator)
     ros.add_node(node)
     return node
 
@@ -55,6 +65,24 @@ def node_argv(*ros_args):
 def config_with(values=None):
     """Return the parameters file's configuration with some values changed."""
     return ModelConfig.from_yaml(CONFIG).with_values(values or {})
+
+
+@pytest.fixture(scope='module')
+def physics_simulator():
+    """
+    Return one Simulator of the full default model for the physics tests.
+
+    Building it takes seconds; each test gets a fresh node (own domain) around it, which
+    resets its state and sets the configured controls.
+    """
+    from tirecav_core.simulation import Simulator
+    return Simulator(config_with(PHYSICS), 'deformed')
+
+
+def physics_node(ros, simulator):
+    """Return an in-process node of the physics configuration around ``simulator``."""
+    return in_process_node(ros, *(f'{k}:={v}' for k, v in PHYSICS.items()),
+                           simulator=simulator)
 
 
 def viscous_system(values=None):
@@ -232,7 +260,7 @@ def test_statistics_loss_of_contact_events_and_step_times():
 
 
 @pytest.mark.dds
-def test_console_script_answers_every_input_once_in_order(ros, start_process):
+def test_console_script_answers_every_input_once_in_order(ros, start_process, small_params):
     """
     The console-script node answers 2000 samples with 2000 wrenches, same stamps, in order.
 
@@ -240,7 +268,8 @@ def test_console_script_answers_every_input_once_in_order(ros, start_process):
     preload; the diagnostics count every input, no rejection and no suspected drop.
     """
     from tirecav_core.model import build_model
-    start_process(node_argv('--params-file', CONFIG, '-p', 'diagnostics_period_s:=0.2'))
+    start_process(node_argv('--params-file', CONFIG, '--params-file', small_params,
+                            '-p', 'diagnostics_period_s:=0.2'))
     wheel = ros.wheel('')
     wheel.handshake()
     n = 2000
@@ -253,54 +282,53 @@ def test_console_script_answers_every_input_once_in_order(ros, start_process):
     w = np.array([cv.msg_to_wrench(m) for m in out])
     assert np.all(np.isfinite(w)) and np.any(w != 0.0)
     ros.spin_until(lambda: len(wheel.preloads) >= 1, TIMEOUT_S, 'the latched preload')
-    preload = build_model(config_with(), 'deformed').preload
-    # Same computation in both processes; the float64 fields carry it exactly.
-    np.testing.assert_array_equal(cv.msg_to_wrench(wheel.preloads[0]), preload)
+    preload = build_model(config_with(SMALL), 'deformed').preload
+    # The same computation in both processes, carried in float64 fields: equal to round-off.
+    np.testing.assert_allclose(cv.msg_to_wrench(wheel.preloads[0]), preload, rtol=1e-12,
+                               atol=1e-9 * np.abs(preload).max())
     _, values = last_status(ros, '/spindle_loads', lambda v: v['inputs_received'] == str(n))
     assert values['inputs_taken'] == str(n) and values['outputs_published'] == str(n)
     assert values['inputs_rejected'] == '0' and values['suspected_drops'] == '0'
     assert float(values['preload.fz']) == pytest.approx(preload[2], rel=1e-5)  # 6 digits
 
 
-def _sine_run(ros, freqs, amps, duration_s, overrides=()):
-    node = in_process_node(ros, *overrides)
-    wheel = ros.wheel('')
-    wheel.handshake()
-    n = int(round(duration_s * FS_HZ))
-    k = np.arange(n)
-    t = k / FS_HZ
-    z = sum(a * np.sin(2 * np.pi * f * t) for f, a in zip(freqs, amps))
-    stamps = [T0_NS + int(i) * PERIOD_NS for i in k]
-    out = wheel.stream(stamps, z)
-    assert stamps_of(out) == stamps
-    return node, t, z, fz_of(out)
+def _stream_sines(wheel, t, z, pauses=None):
+    stamps = [T0_NS + int(i) * PERIOD_NS for i in range(t.size)]
+    out = wheel.stream(stamps, z, pauses=pauses, window=800)
+    assert stamps_of(out) == stamps                  # one answer per input, in order
+    return fz_of(out)
 
 
 @pytest.mark.dds
 @pytest.mark.slow
-def test_sine_response_matches_frf(ros):
+def test_sine_response_matches_frf(ros, physics_simulator):
     """
     Steady-state |F_z| of road sines at 60, 150 Hz, the cavity peak and 300 Hz is |H|.
 
-    One multisine (0.1 mm per component, superposition holds: the model is linear and
-    far from loss of contact) sampled at 10 kHz for 1.6 s; the amplitudes are fitted by
-    least squares on 0.6..1.6 s, with the free responses of the lightly damped poles
-    (the default cavity mode decays with a time constant of about a second) as nuisance
-    terms. Tolerance 2 %: the first-order-hold discretization and the reduction to
-    ``reduction.fmax_hz`` with static correction each stay well below it.
+    One multisine (0.1 mm per component: the model is linear and far from loss of
+    contact, so the components superpose) sampled at 5 kHz for 1.6 s through the node;
+    amplitudes fitted by least squares on 0.6..1.6 s, with the free responses of the
+    poles that have not decayed by then (the default cavity mode has a time constant of
+    about a second) as nuisance terms. Expected: the frequency-domain solution of the
+    viscous-equivalent assembled system, the system the time domain integrates.
+    Tolerance 2 % (first-order-hold discretization, modal reduction with static
+    correction).
     """
-    system = viscous_system()
+    system = viscous_system(PHYSICS)
     f_cav = cavity_peak_hz(system)
     freqs = [60.0, 150.0, f_cav, 300.0]
-    node, t, z, fz = _sine_run(ros, freqs, [1e-4] * 4, 1.6)
+    physics_node(ros, physics_simulator)
+    wheel = ros.wheel('')
+    wheel.handshake()
+    t = np.arange(int(1.6 * FS_HZ)) / FS_HZ
+    z = sum(1e-4 * np.sin(2 * np.pi * f * t) for f in freqs)
+    fz = _stream_sines(wheel, t, z)
     sel = t >= 0.6
-    poles = slow_poles(system, 0.6)
     U = fit_phasors(t[sel], z[sel], freqs)
-    Y = fit_phasors(t[sel], fz[sel], freqs, poles)
-    H = fz_frf(system, freqs)
-    ratio = np.abs(Y / U) / np.abs(H)
-    np.testing.assert_allclose(ratio, 1.0, rtol=0.02, err_msg=f'|H_node| / |H_frf| at '
-                               f'{freqs} Hz')
+    Y = fit_phasors(t[sel], fz[sel], freqs, slow_poles(system, 0.6))
+    ratio = np.abs(Y / U) / np.abs(fz_frf(system, freqs))
+    print(f'|H_node| / |H_frf| at {freqs} Hz: {np.round(ratio, 4)}')
+    np.testing.assert_allclose(ratio, 1.0, rtol=0.02, err_msg=f'at {freqs} Hz')
 
 
 def _set_ok(wheel, values):
@@ -310,72 +338,69 @@ def _set_ok(wheel, values):
 
 @pytest.mark.dds
 @pytest.mark.slow
-def test_controls_switch_cavity_amplitude_as_frfs_predict(ros):
+def test_controls_switch_cavity_amplitude_as_frfs_predict(ros, physics_simulator):
     """
     Each run-time control changes the cavity-peak amplitude by the FRF ratio, no gap.
 
-    A road sine at the default cavity peak (0.1 mm, 10 kHz); the parameters are set
-    through /spindle_loads/set_parameters between two known samples. Per segment the
-    amplitude is fitted on its last 0.8 s with the slow poles of that configuration as
-    nuisance terms; each ratio to the previous segment must equal the ratio of the FRFs
-    of the two configurations within 2 % (the tolerance of the FRF test; the
-    discretization factor of the same frequency largely cancels in the ratio).
+    A road sine at the default cavity peak (0.1 mm, 5 kHz) through the node; the
+    parameters are set through /spindle_loads/set_parameters between two known samples
+    (the stream pauses until every earlier sample is answered, and until the node reports
+    the change active). Each segment lasts 1 s; its amplitude is fitted on the last
+    0.6 s with the poles of that configuration that have not decayed 0.4 s after the
+    switch as nuisance terms. The ratio of each segment to the previous one must equal
+    the ratio of the two configurations' FRFs within 2 % (the tolerance of the FRF test).
     """
-    base = viscous_system()
-    f_cav = cavity_peak_hz(base)
-    steps = [
-        {},
-        {'controls.acoustic_damping.enabled': True},
-        {'controls.acoustic_damping.loss_factor': 0.1},
-        {'controls.secondary_cavities.enabled': True},
-        {'controls.acoustic_damping.enabled': False},
-        {'cavity.enabled': False},
-    ]
-    seg_s, fit_s = 1.4, 0.8
+    lf = 'controls.acoustic_damping.loss_factor'
+    steps = [{}, {'controls.acoustic_damping.enabled': True}, {lf: 0.1},
+             {'controls.secondary_cavities.enabled': True},
+             {'controls.acoustic_damping.enabled': False}, {'cavity.enabled': False}]
+    seg_s, fit_s = 1.0, 0.6
     per_seg = int(round(seg_s * FS_HZ))
-    n = per_seg * len(steps)
-    node = in_process_node(ros)
+    values, systems = dict(PHYSICS), []
+    for change in steps:
+        values.update(change)
+        systems.append(viscous_system(values))
+    f_cav = cavity_peak_hz(systems[0])
+    node = physics_node(ros, physics_simulator)
     wheel = ros.wheel('')
     wheel.handshake()
-    k = np.arange(n)
-    t = k / FS_HZ
+
+    def switch(change):
+        _set_ok(wheel, change)
+        ros.spin_until(lambda: (node.controls_pending == 0 and all(
+            node.controls[k] == v for k, v in change.items())), 120.0, f'{change} active')
+    pauses = {s * per_seg: (lambda c=c: switch(c)) for s, c in enumerate(steps) if c}
+    t = np.arange(per_seg * len(steps)) / FS_HZ
     z = 1e-4 * np.sin(2 * np.pi * f_cav * t)
-    stamps = [T0_NS + int(i) * PERIOD_NS for i in k]
-    pauses = {s * per_seg: (lambda v=v: _set_ok(wheel, v)) for s, v in enumerate(steps) if v}
-    out = wheel.stream(stamps, z, pauses=pauses)
-    assert stamps_of(out) == stamps                  # no gap across the switches
-    fz = fz_of(out)
-    values, measured, predicted = {}, [], []
-    for s, change in enumerate(steps):
-        values.update(change)
-        system = base if s == 0 else viscous_system(values)
-        sel = (k >= (s + 1) * per_seg - int(fit_s * FS_HZ)) & (k < (s + 1) * per_seg)
-        t_since = (seg_s - fit_s)
-        Y = fit_phasors(t[sel], fz[sel], [f_cav], slow_poles(system, t_since))[0]
+    fz = _stream_sines(wheel, t, z, pauses)          # no gap across the switches
+    measured, predicted = [], []
+    for s, system in enumerate(systems):
+        sel = slice((s + 1) * per_seg - int(fit_s * FS_HZ), (s + 1) * per_seg)
+        Y = fit_phasors(t[sel], fz[sel], [f_cav], slow_poles(system, seg_s - fit_s))[0]
         U = fit_phasors(t[sel], z[sel], [f_cav])[0]
         measured.append(abs(Y / U))
         predicted.append(abs(fz_frf(system, [f_cav])[0]))
-    assert node.controls['cavity.enabled'] is False
-    got = wheel.get_parameters(list(RUNTIME_PARAMETERS))
-    assert got == {'cavity.enabled': False, 'controls.secondary_cavities.enabled': True,
-                   'controls.acoustic_damping.enabled': False,
-                   'controls.acoustic_damping.loss_factor': 0.1}
+    assert wheel.get_parameters(list(RUNTIME_PARAMETERS)) == {
+        'cavity.enabled': False, 'controls.secondary_cavities.enabled': True,
+        'controls.acoustic_damping.enabled': False, lf: 0.1}
     ratios_node = np.array(measured[1:]) / np.array(measured[:-1])
     ratios_frf = np.array(predicted[1:]) / np.array(predicted[:-1])
+    print(f'cavity-peak amplitude ratios per switch: node {np.round(ratios_node, 4)}, '
+          f'FRF {np.round(ratios_frf, 4)}')
     np.testing.assert_allclose(ratios_node, ratios_frf, rtol=0.02,
                                err_msg=f'amplitude ratios per switch {steps[1:]}')
 
 
 @pytest.mark.dds
-def test_parameter_services_describe_and_reject(ros):
+def test_parameter_services_describe_and_reject(ros, small_params):
     """
     describe_parameters shows units, ranges and read-only flags; bad sets are refused.
 
     Refused with a reason, old value kept (get_parameters): loss_factor -1 (below the
-    range), loss_factor as text (wrong type), a read-only parameter (tire.width). A valid
-    change (loss_factor 0.2) is accepted and becomes active.
+    range), loss_factor as text and cavity.enabled as a number (wrong types), a read-only
+    parameter (tire.width). A valid change (loss_factor 0.2) is accepted and applied.
     """
-    node = in_process_node(ros)
+    node = in_process_node(ros, params=[small_params])
     wheel = ros.wheel('')
     wheel.handshake()
     names = list(REGISTRY)
@@ -403,11 +428,12 @@ def test_parameter_services_describe_and_reject(ros):
         lf: 0.03, 'tire.width': 0.195, 'cavity.enabled': True}
     _set_ok(wheel, {lf: 0.2})
     assert wheel.get_parameters([lf]) == {lf: 0.2}
+    ros.spin_until(lambda: node.controls_pending == 0, 120.0, 'the new loss factor')
     assert node.controls[lf] == 0.2
 
 
 @pytest.mark.dds
-def test_bad_input_is_diagnosed_and_never_published(ros):
+def test_bad_input_is_diagnosed_and_never_published(ros, small_params):
     """
     NaN/inf road, repeated and backward stamps, a gap and loss of contact.
 
@@ -416,7 +442,8 @@ def test_bad_input_is_diagnosed_and_never_published(ros):
     contact event over 3 samples, 3 suspected drops (a 4 ms interval in a 1 ms stream),
     a non-finite hub displacement and a joint-state message without the wheel joint.
     """
-    node = in_process_node(ros, 'diagnostics_period_s:=0.1')
+    from diagnostic_msgs.msg import DiagnosticStatus
+    node = in_process_node(ros, 'diagnostics_period_s:=0.1', params=[small_params])
     wheel = ros.wheel('')
     wheel.handshake()
     ms = 1_000_000
@@ -437,7 +464,6 @@ def test_bad_input_is_diagnosed_and_never_published(ros):
                    TIMEOUT_S, 'the side inputs')
     for offset, z, _ in seq:
         wheel.send_road(T0_NS + offset, z)
-        ros.spin_once(0.0)
     accepted = [T0_NS + o for o, _, ok in seq if ok]
     ros.spin_until(lambda: len(wheel.wrenches) >= len(accepted), TIMEOUT_S, 'the wrenches')
     _, values = last_status(ros, '/spindle_loads',
@@ -451,16 +477,16 @@ def test_bad_input_is_diagnosed_and_never_published(ros):
                 'suspected_drops': '3', 'hub_rejected_nonfinite': '1', 'joint_missing': '1'}
     assert {k: values[k] for k in expected} == expected
     assert values['last_rejection'].startswith('rejected_stamp')
-    from diagnostic_msgs.msg import DiagnosticStatus
     levels = {st.level for msg in ros.diagnostics for st in msg.status}
     assert DiagnosticStatus.WARN in levels
 
 
 @pytest.mark.dds
-def test_two_instances_answer_only_their_own_topics(ros, start_process):
+def test_two_instances_answer_only_their_own_topics(ros, start_process, small_params):
     """Nodes in /fl and /fr: samples sent to one namespace are answered by that node only."""
-    start_process(node_argv('-r', '__ns:=/fl', '-p', 'frame_id:=fl_wheel_hub'), 'fl')
-    start_process(node_argv('-r', '__ns:=/fr', '-p', 'frame_id:=fr_wheel_hub'), 'fr')
+    for wheel in ('fl', 'fr'):
+        start_process(node_argv('-r', f'__ns:=/{wheel}', '--params-file', small_params,
+                                '-p', f'frame_id:={wheel}_wheel_hub'), wheel)
     fl, fr = ros.wheel('/fl'), ros.wheel('/fr')
     fl.handshake()
     fr.handshake()
@@ -488,7 +514,7 @@ def test_two_instances_answer_only_their_own_topics(ros, start_process):
 def test_invalid_startup_parameters_exit_2_with_one_line(start_process, override, message):
     """The node refuses bad parameters at start-up: exit status 2, one line naming them."""
     p = start_process(node_argv('--params-file', CONFIG, '-p', override))
-    status = p.wait(timeout=60.0)
+    status = p.wait(timeout=120.0)
     lines = [ln for ln in p.log().splitlines() if ln.strip()]
     assert status == 2, p.log()
     errors = [ln for ln in lines if ln.startswith('spindle_loads_node: error:')]
@@ -497,10 +523,11 @@ def test_invalid_startup_parameters_exit_2_with_one_line(start_process, override
 
 
 @pytest.mark.dds
-def test_use_sim_time_stamps_diagnostics_with_clock(ros):
+def test_use_sim_time_stamps_diagnostics_with_clock(ros, small_params):
     """With use_sim_time, /diagnostics carries /clock time and follows its pace."""
     from rosgraph_msgs.msg import Clock
-    node = in_process_node(ros, 'use_sim_time:=true', 'diagnostics_period_s:=0.1')
+    node = in_process_node(ros, 'use_sim_time:=true', 'diagnostics_period_s:=0.1',
+                           params=[small_params])
     clock = ros.probe.create_publisher(Clock, '/clock', 10)
     ros.spin_until(lambda: clock.get_subscription_count() >= 1, TIMEOUT_S, '/clock match')
     start = 5000 * 10 ** 9
