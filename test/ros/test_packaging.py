@@ -11,6 +11,7 @@ file is compiled and read as a syntax tree.
 import ast
 import os
 import py_compile
+import signal
 import subprocess
 import sys
 
@@ -89,13 +90,15 @@ def test_launch_file_compiles_and_names_installed_files(install, tmp_path):
 
 
 @pytest.mark.dds
-def test_installed_executable_runs_like_ros2_run(install, ros, monkeypatch, tmp_path):
+def test_installed_executable_runs_like_ros2_run(install, ros, monkeypatch, tmp_path,
+                                                 small_params):
     """
     Resolve the executable as ``ros2 run`` does, start it, and exchange messages.
 
     ``ament_index_python.get_package_prefix`` with AMENT_PREFIX_PATH set to the install
-    gives the prefix; the executable is ``<prefix>/lib/<package>/spindle_loads_node``. The
-    node answers 5 road samples with 5 wrenches carrying their stamps.
+    gives the prefix; the executable is ``<prefix>/lib/<package>/spindle_loads_node``. It
+    reads the installed parameters file (plus the coarse mode set, to build quickly) and
+    answers 5 road samples with 5 wrenches carrying their stamps.
     """
     from ament_index_python.packages import get_package_prefix, get_package_share_directory
     pkg_prefix = str(install / PACKAGE)
@@ -109,7 +112,8 @@ def test_installed_executable_runs_like_ros2_run(install, ros, monkeypatch, tmp_
     env = ros_env(ros.domain_id, AMENT_PREFIX_PATH=pkg_prefix,
                   PYTHONPATH=site + os.pathsep + os.environ.get('PYTHONPATH', ''))
     log = open(tmp_path / 'installed_node.log', 'wb')
-    proc = subprocess.Popen([exe, '--ros-args', '--params-file', params], env=env,
+    proc = subprocess.Popen([exe, '--ros-args', '--params-file', params,
+                             '--params-file', small_params], env=env,
                             stdout=log, stderr=subprocess.STDOUT)
     try:
         wheel = ros.wheel('')
@@ -121,7 +125,7 @@ def test_installed_executable_runs_like_ros2_run(install, ros, monkeypatch, tmp_
         assert [stamp_to_ns(m.header.stamp) for m in out] == stamps
         assert wheel.get_parameters(['tire.width'])['tire.width'] == 0.195
     finally:
-        proc.send_signal(2)
+        proc.send_signal(signal.SIGINT)
         try:
             status = proc.wait(timeout=10.0)
         except subprocess.TimeoutExpired:
@@ -131,10 +135,12 @@ def test_installed_executable_runs_like_ros2_run(install, ros, monkeypatch, tmp_
     with open(tmp_path / 'installed_node.log', encoding='utf-8', errors='replace') as f:
         text = f.read()
     assert status == 0, text
-    # The installed copy ran, not the source tree: the node logs nothing of its path, so
-    # check the interpreter would import the installed module first.
+    # The installed copy ran, not the source tree (which the venv also has, editable):
+    # with this environment the interpreter imports the install's module first.
     probe = subprocess.run(
         [sys.executable, '-c', 'import tirecav_ros; print(tirecav_ros.__file__)'],
-        env=env, capture_output=True, text=True, timeout=60)
+        env=env, capture_output=True, text=True, timeout=60, cwd=str(tmp_path))
     assert probe.stdout.strip().startswith(site), probe.stdout + probe.stderr
-    assert CONFIG != params
+    assert os.path.samefile(os.path.dirname(params), str(install / PACKAGE / 'share' / PACKAGE
+                                                       / 'config'))
+    assert not os.path.samefile(params, CONFIG)
