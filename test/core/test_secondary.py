@@ -238,22 +238,44 @@ def test_tube_air_momentum_is_small():
 
 def test_deformed_case_uniform_pressure_at_the_mouths():
     """
-    The patch-driven uniform pressure reaches the pistons, or its absence is announced.
+    The held patch's volume change raises P_0 at the mouths: A_j P_0(u) on the pistons.
 
-    With ``CavityBlock.uniform_input`` (P_0 per unit input) the piston rows get A_j P_0;
-    without it a TirecavWarning says what is missing (never silently).
+    P_0 per unit input is ``-+ (rho c^2 / V) dv`` (road, hub) with dv = int w dS of the
+    patch field per unit eps, computed here from the contact solution and the coupling
+    matrix. With ``CavityBlock.uniform_input`` the piston rows must carry ``A_j P_0``;
+    without it a TirecavWarning says the term is missing (never silently), and its size is
+    printed: the FRF with the term added by hand against the model's.
     """
-    cfg = TUBES_ON.with_values({'model.contact_points': 12})
+    from tirecav_core.coupling import coupling_matrix
     has_field = 'uniform_input' in {f.name for f in fields(CavityBlock)}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always')
-        model = build_model(cfg, 'deformed')
+        model = build_model(TUBES_ON, 'deformed')
     ours = [w for w in caught if issubclass(w.category, TirecavWarning)
             and 'uniform' in str(w.message)]
     assert bool(ours) != has_field
+    s = model.system
+    cav = model.cavity
+    S0 = coupling_matrix(model.structure.basis, cav)[:, cav.is_static][:, 0]
+    dv = float(S0 @ model.contact.unit_field)
+    g = RHO * C0 ** 2 / cav.norm[cav.is_static][0]
+    A = tubes(TUBES_ON)[0].area
+    pistons = [_index(s, f't:{j}:zeta')[0] for j in (0, 1)]
+    expected = np.array([-g * dv * A, g * dv * A])            # per m of road, of hub
     if has_field:
-        z = _index(model.system, 't:0:zeta')[0]
-        assert model.system.B[z, 0] != 0.0
+        np.testing.assert_allclose(s.B[pistons], np.tile(expected, (2, 1)), rtol=1e-10)
+        return
+    assert np.all(s.B[pistons] == 0.0)
+    B = s.B.copy()
+    B[pistons] += expected
+    f = np.linspace(184.0, 249.0, 651)
+    H = np.abs(s.frf(f, inputs=['road'], outputs=['fz'])[:, 0, 0])
+    H_full = np.abs(replace(s, B=B).frf(f, inputs=['road'], outputs=['fz'])[:, 0, 0])
+    change = 20 * np.log10(H_full / H)
+    print(f'\ndeformed tire: P_0 per m of road {-g * dv:.4g} Pa/m; the missing mouth term '
+          f'changes |F_z| by at most {np.abs(change).max():.3f} dB in 184-249 Hz and the '
+          f'cavity peak by {20 * np.log10(H_full.max() / H.max()):+.3f} dB')
+    assert np.all(np.isfinite(change))
 
 
 # --------------------------------------------------------------------------------------
