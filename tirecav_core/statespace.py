@@ -664,8 +664,8 @@ class DiscreteModal:
         n_in = self.n_inputs
         n_out = self.cw.shape[0]
         j = np.arange(L + 1)
-        # powers by the exponential, not repeated products: phi^j = exp(lam j dt)
-        pw = np.exp(np.outer(j * self.dt, self.lam))            # (L+1, m)
+        # powers by the exponential, not repeated products: phi^j = exp(j log phi)
+        pw = np.exp(np.outer(j, np.log(self.phi.astype(complex))))   # (L+1, m)
         pw[:, self.lam.imag == 0.0] = pw[:, self.lam.imag == 0.0].real
         # end state: E[i] = phi^(L-i) beta1 [i >= 1] + phi^(L-1-i) beta0 [i <= L-1]
         E = np.zeros((L + 1, m, n_in), dtype=complex)

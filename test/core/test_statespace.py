@@ -1,0 +1,385 @@
+"""Tests of tirecav_core.statespace: modal form, B_acc elimination, discretization."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from tirecav_core.assembly import Builder
+from tirecav_core.errors import InputError, TirecavError
+from tirecav_core.model import build_model
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.statespace import continuous, ModalStateSpace
+
+FS = 10000.0                     # sampling rate of the node [Hz]
+BAND = np.linspace(10.0, 500.0, 491)
+
+
+def synthetic(seed: int = 0, n_s: int = 6, n_a: int = 3, eta: float = 0.03,
+              only_bacc: bool = False, stiff_hz: float = 0.0):
+    """
+    Random coupled system with known structure.
+
+    Mass-normalised 'structural' modes (80-900 Hz, loss factor eta), 'acoustic' modes with
+    small masses and viscous damping, an unsymmetric coupling (K one way, M the other, as
+    in fluid-structure coupling), force and acceleration inputs and a feed-through.
+    """
+    rng = np.random.default_rng(seed)
+    bld = Builder(input_names=('road', 'hub'))
+    w_s = 2 * np.pi * rng.uniform(80.0, 900.0, n_s)
+    if stiff_hz:
+        w_s[-1] = 2 * np.pi * stiff_hz       # a mode above fs / 4 (trapezoidal rule)
+    w_a = 2 * np.pi * rng.uniform(150.0, 800.0, n_a)
+    bld.add_block('s', [f's{i}' for i in range(n_s)], M=np.eye(n_s), K=np.diag(w_s ** 2),
+                  K_loss=np.diag(eta * w_s ** 2))
+    ma = rng.uniform(0.5, 2.0, n_a) * 1e-6
+    bld.add_block('a', [f'a{i}' for i in range(n_a)], M=np.diag(ma),
+                  K=np.diag(ma * w_a ** 2), C=np.diag(2 * 0.01 * ma * w_a))
+    S = rng.normal(size=(n_s, n_a)) * 1e-3
+    bld.couple('K', 's', 'a', -S)
+    bld.couple('M', 'a', 's', S.T * 1e-6)
+    for name in ('road', 'hub'):
+        force = None if only_bacc else rng.normal(size=n_s) * 1e5
+        bld.add_input('s', name, force=force, acceleration=rng.normal(size=n_s) * 0.3)
+    bld.add_output('s', rng.normal(size=(6, n_s)))
+    bld.add_output('a', rng.normal(size=(6, n_a)) * 1e-2)
+    if not only_bacc:
+        bld.add_feedthrough(rng.normal(size=(6, 2)) * 1e3)
+    return bld.build()
+
+
+def rel_error(H, H_ref):
+    """
+    Largest error relative to the response scale of its channel group.
+
+    The scale of an (output, input) pair is the largest |H_ref| over the band and over
+    the outputs of its group (forces fx fy fz, moments mx my mz) for that input, so that
+    structurally zero channels (e.g. fy of a symmetric tire) are judged against the
+    forces they sit next to, not against their own rounding.
+    """
+    sc = np.abs(H_ref).max(axis=0)
+    group = np.zeros_like(sc)
+    group[:3] = sc[:3].max(axis=0)
+    group[3:] = sc[3:].max(axis=0)
+    return float(np.max(np.abs(H - H_ref).max(axis=0) / group))
+
+
+def db_deg(H, H_ref, floor=1e-6):
+    """Return the largest |dB| and |deg| differences over channels above ``floor`` x max."""
+    mag = np.abs(H_ref)
+    keep = mag.max(axis=0) > floor * mag.max()
+    ratio = H[:, keep] / H_ref[:, keep]
+    return (float(np.max(np.abs(20 * np.log10(np.abs(ratio))))),
+            float(np.max(np.abs(np.degrees(np.angle(ratio))))))
+
+
+@pytest.fixture(scope='module')
+def default_model():
+    """Return the default deformed tire (cavity on, controls off)."""
+    return build_model(ModelConfig.default())
+
+
+@pytest.fixture(scope='module')
+def controlled_model():
+    """Return the default deformed tire with both controls on."""
+    cfg = ModelConfig.default().replace(controls__secondary_cavities__enabled=True,
+                                        controls__acoustic_damping__enabled=True)
+    return build_model(cfg)
+
+
+@pytest.fixture(scope='module')
+def default_modal(default_model):
+    """Return the complete modal form of the default tire."""
+    return ModalStateSpace.from_system(default_model.system)
+
+
+@pytest.fixture(scope='module')
+def controlled_modal(controlled_model):
+    """Return the complete modal form of the tire with both controls on."""
+    return ModalStateSpace.from_system(controlled_model.system)
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2], ids=['seed0', 'seed1', 'seed2'])
+def test_modal_frf_equals_frequency_domain_synthetic(seed):
+    """The modal FRF equals the dense frequency-domain solve of the viscous system."""
+    system = synthetic(seed)
+    ref = system.viscous_equivalent().frf(BAND, method='direct')
+    modal = ModalStateSpace.from_system(system)
+    # both are exact; 1e-9 leaves room for eigenvector conditioning (measured ~1e-15)
+    assert rel_error(modal.frf(BAND), ref) < 1e-9
+    # the first-order (A, B, C, D) itself, solved densely, with no input derivative
+    A, B, C, D = continuous(system)
+    H = np.array([C @ np.linalg.solve(2j * np.pi * f * np.eye(A.shape[0]) - A, B) + D
+                  for f in BAND])
+    assert rel_error(H, ref) < 1e-9
+
+
+def test_input_acceleration_only_system():
+    """
+    B_acc alone is handled exactly (z = x - M^-1 B_acc u).
+
+    With B = 0 and D = 0 the response is ``-omega^2 Cx Z^-1 B_acc``: zero at DC and the
+    mass-line ``Cx M^-1 B_acc`` at high frequency, both recovered by the first-order form.
+    """
+    system = synthetic(3, only_bacc=True)
+    assert not np.any(system.B) and not np.any(system.D)
+    modal = ModalStateSpace.from_system(system)
+    ref = system.viscous_equivalent().frf(BAND, method='direct')
+    assert rel_error(modal.frf(BAND), ref) < 1e-9
+    # exact zero static gain: the static correction of pure inertia loads is zero
+    visc = system.viscous_equivalent()
+    mass_line = visc.Cx @ np.linalg.solve(visc.M, visc.B_acc)
+    assert np.max(np.abs(modal.dc_gain())) < 1e-9 * np.max(np.abs(mass_line))
+    # far above every mode the response tends to the mass line; at 1e9 Hz the leading
+    # correction, the damping term ~ 2 zeta f_n / f, is below 1e-8
+    H_inf = modal.frf([1e9])[0]
+    assert np.max(np.abs(H_inf - mass_line)) < 1e-6 * np.max(np.abs(mass_line))
+
+
+def test_modes_sorted_and_paired():
+    """One modal coordinate per conjugate pair, sorted by frequency, with s = Re(V w q)."""
+    system = synthetic(4)
+    modal = ModalStateSpace.from_system(system)
+    A, _, _, _ = continuous(system)
+    assert modal.n_states == A.shape[0]
+    assert np.all(np.diff(np.abs(modal.lam)) >= 0)
+    # physical round trip: q -> (x, x') -> q is the identity (rounding only)
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=modal.n_modes) + 1j * rng.normal(size=modal.n_modes)
+    u, du = rng.normal(size=2), rng.normal(size=2)
+    x, xd = modal.to_physical(q, u, du)
+    assert np.allclose(modal.from_physical(x, xd, u, du), q, rtol=0, atol=1e-12 * abs(q).max())
+
+
+def sdof(zeta=0.02, f_n=120.0):
+    """Single mode ``x'' + 2 zeta w x' + w^2 x = w^2 u`` (unit static gain), y = x."""
+    w = 2 * np.pi * f_n
+    bld = Builder(input_names=('road', 'hub'))
+    bld.add_block('s', ['s0'], M=np.eye(1), K=np.eye(1) * w * w, C=np.eye(1) * 2 * zeta * w)
+    bld.add_input('s', 'road', force=np.array([w * w]))
+    out = np.zeros((6, 1))
+    out[2, 0] = 1.0
+    bld.add_output('s', out)
+    return bld.build(), w, zeta
+
+
+def test_foh_exact_for_ramp():
+    """
+    FOH reproduces the closed-form response of a damped oscillator to a ramp.
+
+    For ``x'' + 2 zeta w x' + w^2 x = w^2 r t`` from rest, ``x = r (t - 2 zeta / w) +
+    r e^{-zeta w t} [(2 zeta / w) cos(w_d t) + (2 zeta^2 - 1) / w_d sin(w_d t)]``
+    (Rao, *Mechanical Vibrations*, 5th ed., sec. 4.5). A ramp is piecewise linear, so the
+    first-order hold is exact: agreement to rounding (1e-12 of the response).
+    """
+    system, w, zeta = sdof()
+    disc = ModalStateSpace.from_system(system).discretize(1.0 / FS)
+    n = 3000
+    t = np.arange(n) / FS
+    r = 1e-3
+    u = np.column_stack([r * t, np.zeros(n)])
+    y = disc.simulate(u, q0=np.zeros(1, dtype=complex))[:, 2]
+    wd = w * np.sqrt(1 - zeta ** 2)
+    exact = r * (t - 2 * zeta / w) + r * np.exp(-zeta * w * t) * (
+        2 * zeta / w * np.cos(wd * t) + (2 * zeta ** 2 - 1) / wd * np.sin(wd * t))
+    assert np.max(np.abs(y - exact)) < 1e-12 * np.max(np.abs(exact))
+
+
+def test_zoh_half_sample_delay():
+    """
+    ZOH lags by half a sample; FOH does not.
+
+    A zero-order hold delays the input by dt / 2 on average, a phase of -omega dt / 2
+    (9 degrees at 500 Hz and 10 kHz); the FOH phase error stays below 0.1 degrees.
+    """
+    system, w, zeta = sdof(f_n=300.0)
+    modal = ModalStateSpace.from_system(system)
+    f = np.array([100.0, 300.0, 500.0])
+    H = modal.frf(f)[:, 2, 0]
+    zoh = modal.discretize(1.0 / FS, method='zoh').frf(f)[:, 2, 0]
+    foh = modal.discretize(1.0 / FS).frf(f)[:, 2, 0]
+    lag = np.degrees(np.angle(zoh / H))
+    # the half-sample delay, to 2 % (the hold's amplitude droop does not change phase
+    # to first order; aliasing adds < 1 % at these frequencies)
+    assert np.allclose(lag, -180.0 * f / FS, rtol=0.02)
+    assert np.max(np.abs(np.degrees(np.angle(foh / H)))) < 0.1
+
+
+@pytest.mark.parametrize('seed', [0, 1], ids=['seed0', 'seed1'])
+def test_discrete_frf_within_tolerance_synthetic(seed):
+    """The FOH-discretized FRF stays within 0.2 dB / 2 deg of the continuous one."""
+    modal = ModalStateSpace.from_system(synthetic(seed))
+    d_db, d_deg = db_deg(modal.discretize(1.0 / FS).frf(BAND), modal.frf(BAND))
+    assert d_db < 0.2 and d_deg < 2.0
+
+
+def test_simulate_equals_step_and_dlsim():
+    """
+    The blocked batch simulation equals the per-sample step and scipy.signal.dlsim.
+
+    Same discrete system, three evaluation orders: differences are rounding, bounded by
+    1e-12 of the output scale (1e-9 required against dlsim).
+    """
+    modal = ModalStateSpace.from_system(synthetic(6, stiff_hz=3000.0))
+    disc = modal.discretize(1.0 / FS)
+    assert np.any(np.abs(modal.lam) / FS > np.pi / 2)
+    rng = np.random.default_rng(7)
+    n = 5000
+    u = np.cumsum(rng.normal(size=(n, 2)), axis=0) * 1e-5
+    y = disc.simulate(u)
+    q = disc.equilibrium(u[0])
+    ys = [disc.output(q, u[0])]
+    for k in range(1, n):
+        q, yk = disc.step(q, u[k - 1], u[k])
+        ys.append(yk)
+    ys = np.array(ys)
+    scale = np.abs(ys).max()
+    assert np.max(np.abs(y - ys)) < 1e-12 * scale
+    Ad, Bd, Cd, Dd = disc.to_real()
+    x0 = disc.real_state(disc.equilibrium(u[0]), u[0])
+    _, yl, _ = signal.dlsim((Ad, Bd, Cd, Dd, 1.0 / FS), u, x0=x0)
+    assert np.max(np.abs(y - yl)) < 1e-9 * scale
+    # block size is a tuning knob only
+    assert np.max(np.abs(disc.simulate(u, block=17) - y)) < 1e-12 * scale
+
+
+def test_equilibrium_start_has_no_transient():
+    """A constant input from the static equilibrium gives the constant static output."""
+    modal = ModalStateSpace.from_system(synthetic(8))
+    disc = modal.discretize(1.0 / FS)
+    u = np.tile([2e-3, -1e-3], (400, 1))
+    y = disc.simulate(u)
+    static = modal.dc_gain() @ u[0]
+    # the fixed point of every mode is exact to rounding
+    assert np.max(np.abs(y - static)) < 1e-10 * np.max(np.abs(static))
+
+
+def test_discretize_cache_and_errors():
+    """Discretizations are cached by dt; bad arguments raise with the name."""
+    modal = ModalStateSpace.from_system(synthetic(9))
+    assert modal.discretize(1e-4) is modal.discretize(1e-4)
+    assert modal.discretize(1e-4) is not modal.discretize(1e-4, method='zoh')
+    with pytest.raises(InputError, match='dt'):
+        modal.discretize(0.0)
+    with pytest.raises(InputError, match='dt'):
+        modal.discretize(float('nan'))
+    with pytest.raises(TirecavError, match='method'):
+        modal.discretize(1e-4, method='tustin')
+    with pytest.raises(TirecavError, match='fmax_hz'):
+        modal.reduce(-1.0)
+    disc = modal.discretize(1e-4)
+    with pytest.raises(InputError, match='shape'):
+        disc.simulate(np.zeros((10, 3)))
+    with pytest.raises(InputError, match='NaN'):
+        disc.simulate(np.full((10, 2), np.nan))
+
+
+def test_reduction_keeps_static_gain_synthetic():
+    """Dropped modes' static contribution moves into D: the DC gain is unchanged."""
+    modal = ModalStateSpace.from_system(synthetic(10))
+    red = modal.reduce(400.0, band_rtol=None)
+    assert red.n_modes < modal.n_modes
+    dc = modal.dc_gain()
+    # static correction is exact; only rounding remains
+    assert np.max(np.abs(red.dc_gain() - dc)) < 1e-12 * np.max(np.abs(dc))
+
+
+# ---------------------------------------------------------------- the real tire model
+
+
+def test_real_model_modal_frf_equals_frequency_domain(default_model, controlled_model,
+                                                      default_modal, controlled_modal):
+    """
+    The state-space FRF of the tire equals the frequency-domain engine (viscous).
+
+    Tolerance 1e-9 of the channel-group scale against the dense solve: the nearly
+    undamped acoustic modes (damping ratio ~3e-6 without screens) amplify eigenvector
+    rounding; measured 2e-10 and 5e-10. The engine's own eigen-solver path differs from
+    the dense solve by up to 1.1e-9 (measured), hence 3e-9 against it.
+    """
+    for model, modal in ((default_model, default_modal),
+                         (controlled_model, controlled_modal)):
+        visc = model.system.viscous_equivalent()
+        H = modal.frf(BAND)
+        assert rel_error(H, visc.frf(BAND, method='direct')) < 1e-9
+        assert rel_error(H, visc.frf(BAND)) < 3e-9
+
+
+def test_real_model_discrete_frf_within_tolerance(controlled_model, controlled_modal):
+    """
+    FOH at 10 kHz: within 0.2 dB and 2 deg of the continuous FRF over 10-500 Hz.
+
+    Both sides use the viscous equivalent; the discrete side is the reduced model the
+    node runs. The FOH error is the linear-interpolation droop 1 - sinc^2(f / fs)
+    (0.8 % at 500 Hz) of the dynamic part, with no delay. dB and degrees are judged on
+    every channel above 1e-3 of its group's scale, wherever the response is within
+    20 dB of the channel's peak; near deep antiresonances a ratio is ill-posed, so
+    there the complex error is bounded by the droop law instead: at most
+    1.1 (1 - sinc^2(0.05)) of the group scale.
+    """
+    cfg = controlled_model.config
+    modal = controlled_modal.reduce(cfg.values['reduction.fmax_hz'])
+    H = controlled_model.system.viscous_equivalent().frf(BAND)
+    Hd = modal.discretize(1.0 / FS).frf(BAND)
+    assert rel_error(Hd, H) < 1.1 * (1.0 - np.sinc(500.0 / FS) ** 2)
+    sc = np.abs(H).max(axis=0)
+    group = np.zeros_like(sc)
+    group[:3] = sc[:3].max(axis=0)
+    group[3:] = sc[3:].max(axis=0)
+    checked = 0
+    for o, a in zip(*np.nonzero(sc > 1e-3 * group)):
+        near_peak = np.abs(H[:, o, a]) >= 0.1 * sc[o, a]
+        ratio = Hd[near_peak, o, a] / H[near_peak, o, a]
+        assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 0.2, (o, a)
+        assert np.max(np.abs(np.degrees(np.angle(ratio)))) < 2.0, (o, a)
+        checked += 1
+    assert checked >= 4          # fz and mx of both inputs at least
+
+
+def test_real_model_reduction_error(default_model, default_modal, controlled_modal):
+    """
+    Reduction to reduction.fmax_hz with static correction: small error in 10-500 Hz.
+
+    Measured 3e-5 of the channel-group scale for the default tire; the bound 1e-3 is the
+    band_rtol that decides which modes above fmax stay. The DC gain is exact.
+    """
+    fmax = default_model.config.values['reduction.fmax_hz']
+    for modal in (default_modal, controlled_modal):
+        red = modal.reduce(fmax)
+        assert red.n_modes < modal.n_modes
+        assert rel_error(red.frf(BAND), modal.frf(BAND)) < 1e-3
+        dc = modal.dc_gain()
+        assert np.max(np.abs(red.dc_gain() - dc)) < 1e-9 * np.max(np.abs(dc))
+
+
+def test_real_model_steady_state_sine(controlled_model, controlled_modal):
+    """
+    A sampled sine through the discrete tire settles to |H| of the continuous FRF.
+
+    The road input is a 10 kHz sampled sine at the frequency of the largest fz peak
+    between 150 and 300 Hz (the cavity resonance region). The simulation starts from
+    rest and runs 8 time constants 1 / (zeta w) of the slowest mode that carries output
+    near that frequency, after which its transient is below e^-8 = 3e-4; the amplitude
+    is then fitted by least squares over 40 periods. Tolerance 0.5 %: FOH droop
+    1 - sinc^2(f / fs) below 0.3 % and the residual transient 0.03 %.
+    """
+    cfg = controlled_model.config
+    modal = controlled_modal.reduce(cfg.values['reduction.fmax_hz'], rtol=1e-9)
+    f = np.linspace(150.0, 300.0, 301)
+    H = modal.frf(f)[:, 2, 0]
+    f0 = float(f[np.argmax(np.abs(H))])
+    disc = modal.discretize(1.0 / FS)
+    share = np.abs(disc.cw[2] * modal.b[:, 0]) / np.abs(1j * 2 * np.pi * f0 - modal.lam)
+    relevant = share > 1e-3 * share.max()
+    tau = 1.0 / np.min(-modal.lam.real[relevant])
+    n_settle = int(8 * tau * FS)
+    n_fit = int(round(40 * FS / f0))
+    t = np.arange(n_settle + n_fit) / FS
+    u = np.column_stack([np.sin(2 * np.pi * f0 * t), np.zeros(t.size)])
+    y = disc.simulate(u, q0=np.zeros(modal.n_modes, dtype=complex))[n_settle:, 2]
+    tt = t[n_settle:]
+    basis = np.column_stack([np.cos(2 * np.pi * f0 * tt), np.sin(2 * np.pi * f0 * tt),
+                             np.ones_like(tt)])
+    coef = np.linalg.lstsq(basis, y, rcond=None)[0]
+    amplitude = np.hypot(coef[0], coef[1])
+    expected = np.abs(modal.frf([f0])[0, 2, 0])
+    assert abs(amplitude / expected - 1) < 5e-3, (amplitude, expected, tau)
