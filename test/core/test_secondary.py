@@ -192,6 +192,81 @@ def test_tube_rows_see_the_piston_with_the_opposite_sign(tube_model):
     assert np.all(s.K[z, modes] == tube.area)
 
 
+def _green_driving_point(model, freq_hz, kept):
+    """
+    Driving-point displacement of the free tire from the seed's Green's-function form.
+
+    The acoustic states are eliminated as in seed 4.3-4.13 (signs of this model): with
+    ``G(y|y0) = sum_k psi_k(y) psi_k(y0) / (N_k (k_k^2 (1 + i eta_A) - k^2))`` (uniform
+    mode included, k = omega / c), the pressure is ``p = rho omega^2 (int G w dS + sum_j A_j
+    G(y|m_j) zeta_j)``; the tube's mouth pressure is the closed form of seed 4.5,
+    ``p_j(0) = rho c^2 k cot(k L_j) zeta_j`` (all tube modes); the piston balance
+    ``A (-omega^2 rho delta + i omega R) zeta_j + A p_j(0) - A p(m_j) = 0`` gives the
+    z-matrix of 4.7-4.8, and the shell's alpha terms (4.13) follow. Only the coupling
+    integrals S and the mode shapes come from the model. ``kept``: the shell coordinates
+    the pruned system retains (the others have no cavity coupling, S = 0).
+    """
+    from tirecav_core.coupling import coupling_matrix
+    cfg = model.config
+    st, cav = model.structure, model.cavity
+    tl = tubes(cfg)
+    rho, c = cfg.cavity.density, cfg.cavity.speed_of_sound
+    eta = cfg.tire.loss_factor
+    eta_a = cfg.acoustic_damping.loss_factor if cfg.acoustic_damping.enabled else 0.0
+    S = st.dynamic_load(coupling_matrix(st.basis, cav))[kept]
+    psi = cav.shape(np.full(len(tl), cfg.tire.rim_radius),
+                    np.array([t.axial_position for t in tl]),
+                    np.array([t.angle_rad for t in tl]))
+    A = np.array([t.area for t in tl])
+    length, m, R = tl[0].length, RHO * tl[0].end_correction, tl[0].resistance
+    g = st.dynamic_load(st.point_force(cfg.excitation.axial_fraction * cfg.tire.width,
+                                       math.radians(cfg.excitation.angle_deg)))[kept]
+    omega_s = st.omega[kept]
+    loss = np.where(cav.is_static, 1.0, 1.0 + 1j * eta_a)
+    n_s, n_t = g.size, A.size
+    out = []
+    for fr in freq_hz:
+        w = 2 * math.pi * fr
+        k = w / c
+        D = cav.norm * ((cav.omega / c) ** 2 * loss - k ** 2)
+        Gss, Gsm, Gmm = (S / D) @ S.T, (S / D) @ psi.T, (psi / D) @ psi.T
+        Z = np.zeros((n_s + n_t, n_s + n_t), dtype=complex)
+        Z[:n_s, :n_s] = np.diag(omega_s ** 2 * (1 + 1j * eta) - w * w) - rho * w * w * Gss
+        Z[:n_s, n_s:] = -rho * w * w * Gsm * A
+        Z[n_s:, :n_s] = Z[:n_s, n_s:].T
+        Z[n_s:, n_s:] = (np.diag(A * (-w * w * m + 1j * w * R) + A * rho * c * c * k
+                                 / np.tan(k * length))
+                         - rho * w * w * np.outer(A, A) * Gmm)
+        x = np.linalg.solve(Z, np.concatenate([g, np.zeros(n_t)]))
+        out.append(g @ x[:n_s])
+    return np.array(out), g
+
+
+@pytest.mark.parametrize('modes,rtol', [(50, 5e-6), (4, 5e-3)], ids=['50-modes', '4-modes'])
+def test_assembled_system_equals_the_seed_greens_function_form(modes, rtol):
+    """
+    The assembled matrices and the seed's eliminated form (4.7-4.13) give the same shell.
+
+    Driving-point displacement (of the shell coordinates that couple) over 20-400 Hz,
+    tubes at 20/110 deg, acoustic loss 0.03.
+    The two differ only by the tube's truncated modes (closed form vs N modes plus the
+    residual mass): measured 5e-7 with 50 modes, 1e-3 with 4 (the default).
+    """
+    cfg = TUBES_ON.with_values({SC + 'modes': modes, SC + 'angles_deg': [20.0, 110.0],
+                                'controls.acoustic_damping.enabled': True,
+                                'controls.acoustic_damping.loss_factor': 0.03})
+    model = build_model(cfg, 'free')
+    s = model.system
+    kept = [i for i, lab in enumerate(model.structure.labels) if lab in s.state_labels]
+    f = np.linspace(20.0, 400.0, 77)
+    w_green, g = _green_driving_point(model, f, kept)
+    idx = [s.state_labels.index(model.structure.labels[i]) for i in kept]
+    w_model = s.response(f, [1.0, 0.0])[:, idx] @ g
+    err = np.abs(w_model - w_green) / np.abs(w_green)
+    print(f'\n{modes} tube modes: largest relative difference {err.max():.2e}')
+    assert err.max() < rtol
+
+
 def test_tubes_add_no_wrench_except_through_the_cavity(tube_model):
     """Only the pistons' P_0 reaches the wrench, as the static correction uniform_output."""
     s = tube_model.system
