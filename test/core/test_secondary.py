@@ -250,7 +250,7 @@ def test_assembled_system_equals_the_seed_greens_function_form(modes, rtol):
     Driving-point displacement (of the shell coordinates that couple) over 20-400 Hz,
     tubes at 20/110 deg, acoustic loss 0.03.
     The two differ only by the tube's truncated modes (closed form vs N modes plus the
-    residual mass): measured 5e-7 with 50 modes, 1e-3 with 4 (the default).
+    residual mass): measured 7e-7 with 50 modes, 1e-3 with 4 (the default).
     """
     cfg = TUBES_ON.with_values({SC + 'modes': modes, SC + 'angles_deg': [20.0, 110.0],
                                 'controls.acoustic_damping.enabled': True,
