@@ -347,6 +347,47 @@ def rolling_radius(outer_radius: float, static_depth: float) -> float:
     return a - h / 3.0
 
 
+def hub_following(z: NDArray, rate_hz: float, cutoff_hz: float) -> NDArray:
+    """
+    Hub displacement that follows the road below a cut-off frequency.
+
+    A stated stand-in for a suspension, not a vehicle model: below its wheel-hop
+    frequency (about 10-15 Hz for a passenger car, Gillespie, *Fundamentals of Vehicle
+    Dynamics*, 1992, ch. 5) the wheel follows the road and the tire deflection stays
+    small. A fixed hub (z_h = 0) instead makes the tire absorb the whole profile,
+    including wavelengths of hundreds of metres, which drives it out of contact. The
+    hub is the road passed through a zero-phase 2nd-order Butterworth low-pass
+    (``scipy.signal.sosfiltfilt``: squared magnitude, so -6 dB at the cut-off), so the
+    patch compression ``z_r - z_h`` keeps only the road content above the cut-off.
+
+    Parameters
+    ----------
+    z : array_like, shape (N,)
+        Road elevation [m], uniformly sampled.
+    rate_hz : float
+        Sampling rate [Hz].
+    cutoff_hz : float
+        Cut-off frequency [Hz], below the Nyquist frequency.
+
+    Returns
+    -------
+    ndarray
+        Hub displacement z_h [m].
+
+    """
+    from scipy import signal
+    rate = _positive('rate_hz', rate_hz)
+    fc = _positive('cutoff_hz', cutoff_hz)
+    if fc >= 0.5 * rate:
+        raise ParameterError('cutoff_hz', f'must be below the Nyquist frequency '
+                             f'{0.5 * rate:g} Hz, got {fc:g} Hz')
+    x = np.asarray(z, dtype=float)
+    if x.ndim != 1 or x.size < 16 or not np.all(np.isfinite(x)):
+        raise InputError('hub_following: expected at least 16 finite samples')
+    sos = signal.butter(2, fc, btype='low', fs=rate, output='sos')
+    return signal.sosfiltfilt(sos, x)
+
+
 def resample(profile: RoadProfile, rate_hz: float) -> RoadProfile:
     """
     Resample a profile to a uniform time grid by linear interpolation.

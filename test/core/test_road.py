@@ -7,9 +7,9 @@ import pytest
 from scipy import signal
 
 from tirecav_core.errors import InputError, ParameterError
-from tirecav_core.road import (contact_length, iso8608_band, ISO8608_GD0, iso8608_profile,
-                               iso8608_psd, read_profile_csv, resample, RoadProfile,
-                               rolling_radius, wheel_angle)
+from tirecav_core.road import (contact_length, hub_following, iso8608_band, ISO8608_GD0,
+                               iso8608_profile, iso8608_psd, read_profile_csv, resample,
+                               RoadProfile, rolling_radius, wheel_angle)
 
 
 def test_class_reference_values():
@@ -205,3 +205,21 @@ def test_csv_argument_errors(tmp_path):
         read_profile_csv(path, columns='x,y', speed_mps=1.0)
     with pytest.raises(InputError, match='cannot read'):
         read_profile_csv(str(tmp_path / 'missing.csv'), speed_mps=1.0)
+
+
+def test_hub_follows_road_below_cutoff():
+    """Zero-phase Butterworth: |H|^2 = 1 / (1 + (f / fc)^4); no phase shift."""
+    rate, fc = 1000.0, 10.0
+    t = np.arange(20000) / rate
+    for f in (1.0, 10.0, 100.0):
+        z = np.sin(2 * np.pi * f * t)
+        hub = hub_following(z, rate, fc)
+        mid = slice(5000, 15000)          # away from the filtfilt end transients
+        gain = np.dot(hub[mid], z[mid]) / np.dot(z[mid], z[mid])
+        # Forward-backward squares the 2nd-order magnitude: 1 / (1 + (f/fc)^4) for the
+        # analog prototype; the bilinear warping at f <= fs/10 moves it by < 1e-2.
+        assert gain == pytest.approx(1.0 / (1.0 + (f / fc) ** 4), abs=1e-2)
+        quad = np.dot(hub[mid], np.cos(2 * np.pi * f * t[mid])) / np.dot(z[mid], z[mid])
+        assert abs(quad) < 1e-3            # zero phase: no quadrature component
+    with pytest.raises(ParameterError, match='cutoff_hz'):
+        hub_following(np.zeros(100), 100.0, 60.0)

@@ -4,7 +4,9 @@
 The profile (:func:`tirecav_core.road.iso8608_profile`) is sampled in time at the given
 speed; the bag (:func:`tirecav_ros.bags.write_input_bag`) holds ``road_height``,
 ``joint_states`` (the wheel angle of rolling without slip at the effective rolling
-radius a - h_bar / 3) and, with ``--hub-zero``, a ``hub_displacement`` topic of zeros.
+radius a - h_bar / 3) and, with ``--hub-zero``, a ``hub_displacement`` topic of zeros
+or, with ``--hub-follow-hz F``, one that follows the road below F
+(:func:`tirecav_core.road.hub_following`).
 The tire geometry (a, h_bar) and the joint name come from ``--config`` / ``-p``.
 """
 
@@ -38,8 +40,12 @@ def register(subparsers) -> None:
                              '2 a sin(theta_c) (default: on)')
     parser.add_argument('--envelope-length', type=float, default=None, metavar='M',
                         help='enveloping length [m] instead of the static contact length')
-    parser.add_argument('--hub-zero', action='store_true',
-                        help='also write a hub_displacement topic of zeros')
+    hub = parser.add_mutually_exclusive_group()
+    hub.add_argument('--hub-zero', action='store_true',
+                     help='also write a hub_displacement topic of zeros')
+    hub.add_argument('--hub-follow-hz', type=float, default=None, metavar='F',
+                     help='write a hub_displacement that follows the road below F Hz '
+                          '(zero-phase low-pass; a stand-in for the suspension)')
     parser.add_argument('--start-time', type=float, default=0.0, metavar='S',
                         help='stamp of the first sample [s] (default 0)')
     parser.add_argument('--out', required=True, metavar='BAG',
@@ -71,7 +77,10 @@ def run(args: argparse.Namespace) -> int:
     r_e = road.rolling_radius(a, h)
     angle = road.wheel_angle(prof.distance, r_e)
     stamps = bags.seconds_to_ns(prof.t + args.start_time)
-    counts = bags.write_input_bag(args.out, stamps, prof.z, wheel_angle=angle,
+    hub = None
+    if args.hub_follow_hz is not None:
+        hub = road.hub_following(prof.z, args.rate_hz, args.hub_follow_hz)
+    counts = bags.write_input_bag(args.out, stamps, prof.z, hub=hub, wheel_angle=angle,
                                   write_hub=args.hub_zero,
                                   wheel_joint=config.values['wheel_joint'])
     n_low, n_nyq = road.iso8608_band(speed, args.duration, args.rate_hz)
@@ -80,5 +89,8 @@ def run(args: argparse.Namespace) -> int:
     print(f'band {n_low:.4g} .. {n_nyq:.4g} cycles/m, rms elevation '
           f'{1e3 * float(np.std(prof.z)):.3f} mm, envelope length {envelope:.4f} m, '
           f'rolling radius {r_e:.4f} m')
+    if hub is not None:
+        print(f'hub follows the road below {args.hub_follow_hz:g} Hz: rms compression '
+              f'{1e3 * float(np.std(prof.z - hub)):.3f} mm')
     print(f'wrote {args.out}: ' + ', '.join(f'{t} {c}' for t, c in counts.items()))
     return 0
