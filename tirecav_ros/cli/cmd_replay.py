@@ -58,7 +58,11 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     inputs = bags.read_inputs(args.bag, wheel_joint=config.values['wheel_joint'])
     t1 = time.perf_counter()
+    # The simulator also builds, in a background thread, variants for control switches
+    # that a replay never makes; they compete with the run and the writing for the CPU
+    # but are not waited for (the process may end before they are done).
     sim = Simulator(config, case=args.case)
+    t_setup = time.perf_counter()
     res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle)
     t2 = time.perf_counter()
     # Status names ('ok', 'rejected_stamp', ...); BatchResult stores indices.
@@ -76,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
         _write_csv(args.csv, inputs, status, wrench, accepted)
     if args.plot:
         _plot(args.plot, inputs.time_s()[accepted], wrench[accepted, 2])
-    _summary(args, inputs, status, wrench, accepted, counts, res, (t0, t1, t2, t3))
+    _summary(args, inputs, status, wrench, accepted, counts, res,
+             (t0, t1, t_setup, t2, t3))
     return 0
 
 
@@ -84,7 +89,7 @@ def _summary(args, inputs, status, wrench, accepted, counts, res, marks) -> None
     import numpy as np
 
     names, freq = np.unique(status, return_counts=True)
-    t0, t1, t2, t3 = marks
+    t0, t1, t_setup, t2, t3 = marks
     print(f'{args.bag}: {inputs.road.size} road_height, {inputs.counts["hub_displacement"]} '
           f'hub_displacement, {inputs.counts["joint_states"]} joint_states messages')
     ignored = {k: inputs.counts[k] for k in ('hub_nonfinite', 'joint_nonfinite',
@@ -102,10 +107,11 @@ def _summary(args, inputs, status, wrench, accepted, counts, res, marks) -> None
     if fz.size:
         print(f'F_z: rms {np.sqrt(np.mean(fz ** 2)):.4g} N, peak {np.max(np.abs(fz)):.4g} N')
     duration = (inputs.stamp_ns[-1] - inputs.stamp_ns[0]) / 1e9
-    total = t3 - t0
-    speed = f', {duration / total:.1f}x real time' if total > 0 and duration > 0 else ''
-    print(f'time: read {t1 - t0:.2f} s, model {t2 - t1:.2f} s, write {t3 - t2:.2f} s'
-          f'{speed}')
+    work = (t1 - t0) + (t3 - t_setup)        # bag I/O and the run, without the set-up
+    speed = (f'; {duration / work:.1f}x real time without the set-up'
+             if work > 0 and duration > 0 else '')
+    print(f'time: read {t1 - t0:.2f} s, model set-up {t_setup - t1:.2f} s, run '
+          f'{t2 - t_setup:.2f} s, write {t3 - t2:.2f} s{speed}')
     print(f'wrote {args.out}: ' + ', '.join(f'{t} {c}' for t, c in counts.items()))
 
 
