@@ -56,7 +56,7 @@ STATUSES = ('ok', 'rejected_nonfinite', 'rejected_stamp', 'reset_gap', 'loss_of_
 OK, REJECTED_NONFINITE, REJECTED_STAMP, RESET_GAP, LOSS_OF_CONTACT = range(5)
 #: Modes whose largest output contribution is below this share of the channel's response
 #: keep their state but no output row (``ModalStateSpace.reduce(rtol=...)``).
-SILENT_RTOL = 1e-9
+SILENT_RTOL = 1e-6
 #: Resolution of the sample intervals [s] (ROS stamps count nanoseconds).
 NS = 1e-9
 

@@ -42,22 +42,20 @@ from typing import Optional, Tuple
 import numpy as np
 from numpy.typing import NDArray
 from scipy import linalg
-from scipy.signal import lfilter
 
 from tirecav_core.assembly import AssembledSystem
 from tirecav_core.errors import InputError, TirecavError
 
 #: Samples per block of the blocked batch simulation (see :meth:`DiscreteModal.simulate`).
-BLOCK = 64
+BLOCK = 96
 #: Blocks processed per chunk (bounds the memory of the batch simulation).
-CHUNK_BLOCKS = 4096
+CHUNK_BLOCKS = 2048
 #: Discretizations kept per ModalStateSpace (least recently used are dropped).
 CACHE_SIZE = 256
 #: |lambda dt| above which a mode is integrated by the trapezoidal rule (f > fs / 4).
 STIFF = np.pi / 2.0
 #: |lambda dt| below which the hold integrals use their Taylor series.
 _SERIES = 1e-3
-_ONE = np.ones(1)
 
 
 def _first_order(system: AssembledSystem) -> Tuple[NDArray, ...]:
@@ -310,12 +308,13 @@ class ModalStateSpace:
         pseudo-modes that carry the mass-like residual of input accelerations have no
         static part at all and must stay.
 
-        With ``rtol > 0``, a kept mode whose largest possible output contribution
-        ``w |c_ok| |b_ka| / |Re lam_k|`` (its modal peak) is at most ``rtol`` times the
-        largest response of the same input in the same output group (forces or moments)
-        keeps its state (it matters when controls switch and the mode becomes visible)
-        but loses its output row, and its static output moves into D; the batch
-        simulation then skips its output.
+        With ``rtol > 0``, an output entry ``c_ok`` of a kept mode whose largest
+        possible contribution ``w |c_ok| |b_ka| / |Re lam_k|`` (its modal peak) is at
+        most ``rtol`` times the largest response of the same input in the same output
+        group (forces or moments) is set to zero and its static part moves into D. A
+        mode left with no output keeps its state (it matters when controls switch and
+        the mode becomes visible); the batch simulation skips the output of such modes
+        and of outputs left with no mode.
 
         Parameters
         ----------
@@ -343,7 +342,11 @@ class ModalStateSpace:
             keep |= share > band_rtol
         silent = np.zeros_like(keep)
         if rtol > 0.0:
-            silent = keep & (self._peak_share(keep) <= rtol)
+            negligible = self._peak_share(keep) <= rtol            # (n_out, m)
+            negligible[:, ~keep] = False
+            silent = keep & np.all(negligible, axis=0)
+        else:
+            negligible = np.zeros(self.c.shape, dtype=bool)
         D = self.D
         S_static = self.S_static
         if np.any(~keep):
@@ -351,9 +354,12 @@ class ModalStateSpace:
             D = D + y_drop
             S_static = S_static + s_drop
         c = self.c.copy()
-        if np.any(silent):
-            D = D + self._static_modal(silent)[0]
-            c[:, silent] = 0.0
+        if np.any(negligible):
+            # static part of the removed output entries into D (DC gain unchanged)
+            q_static = -self.b / self.lam[:, None]
+            removed = np.where(negligible, c, 0.0) * self.weight[None, :]
+            D = D + np.real(removed @ q_static)
+            c[negligible] = 0.0
         # observable modes first (the batch simulation skips the output of the others)
         idx = np.concatenate([np.flatnonzero(keep & ~silent), np.flatnonzero(silent)])
         return replace(self, lam=self.lam[idx], weight=self.weight[idx], b=self.b[idx],
@@ -380,17 +386,18 @@ class ModalStateSpace:
 
     def _peak_share(self, mask: NDArray) -> NDArray:
         """
-        Largest modal peak of each mode relative to the response scale of its channel.
+        Largest modal peak of each output entry relative to its channel's scale.
 
-        The peak bound is ``w |c_ok| |b_ka| / |Re lam_k|``; the scale is
-        :meth:`_channel_scale` of the modes in ``mask``.
+        Returns shape (n_out, m), the largest over inputs. The peak bound is
+        ``w |c_ok| |b_ka| / |Re lam_k|``; the scale is :meth:`_channel_scale` of the
+        modes in ``mask``.
         """
         scale = self._channel_scale(mask)
         peak = (self.weight[None, :, None] * np.abs(self.c)[:, :, None]
                 * np.abs(self.b)[None, :, :]) / np.maximum(np.abs(self.lam.real),
                                                            1e-300)[None, :, None]
         share = peak / np.maximum(scale, 1e-300)[:, None, :]
-        return share.max(axis=(0, 2))
+        return share.max(axis=2)
 
     def equilibrium(self, u: NDArray) -> NDArray:
         """
@@ -546,6 +553,11 @@ class DiscreteModal:
         return self.D.shape[1]
 
     @property
+    def active_outputs(self) -> NDArray:
+        """Return the indices of the outputs that some mode reaches."""
+        return np.flatnonzero(np.any(self.cw != 0.0, axis=1))
+
+    @property
     def n_observable(self) -> int:
         """Return the number of leading modes with an output row (the others have none)."""
         nz = np.flatnonzero(np.any(self.cw != 0.0, axis=0))
@@ -662,7 +674,6 @@ class DiscreteModal:
             return hit
         m = self.phi.size
         n_in = self.n_inputs
-        n_out = self.cw.shape[0]
         j = np.arange(L + 1)
         # powers by the exponential, not repeated products: phi^j = exp(j log phi)
         pw = np.exp(np.outer(j, np.log(self.phi.astype(complex))))   # (L+1, m)
@@ -676,28 +687,32 @@ class DiscreteModal:
         Er = np.empty(((L + 1) * n_in, 2 * m))
         Er[:, 0::2] = E.real
         Er[:, 1::2] = E.imag
-        # free response at samples 1..L of the observable modes: Re(cw phi^j Q), with the
-        # rows interleaved to match the [re, im] view of the complex states
+        # free response at samples 1..L of the observable modes on the active outputs:
+        # Re(cw phi^j Q), rows interleaved to match the [re, im] view of the states
         k_obs = self.n_observable
-        cwp = self.cw[None, :, :k_obs] * pw[1:, None, :k_obs]     # (L, n_out, k_obs)
-        P = np.empty((2 * k_obs, L * n_out))
-        P[0::2] = cwp.real.transpose(2, 0, 1).reshape(k_obs, L * n_out)
-        P[1::2] = -cwp.imag.transpose(2, 0, 1).reshape(k_obs, L * n_out)
+        act = self.active_outputs
+        n_act = act.size
+        cw = self.cw[act]
+        cwp = cw[None, :, :k_obs] * pw[1:, None, :k_obs]           # (L, n_act, k_obs)
+        P = np.empty((2 * k_obs, L * n_act))
+        P[0::2] = cwp.real.transpose(2, 0, 1).reshape(k_obs, L * n_act)
+        P[1::2] = -cwp.imag.transpose(2, 0, 1).reshape(k_obs, L * n_act)
         # forced response: Markov parameters h1[d] = Re(cw phi^d beta1), h0 likewise
-        h1 = np.einsum('ok,dk,ka->doa', self.cw, pw[:L], self.beta1).real
-        h0 = np.einsum('ok,dk,ka->doa', self.cw, pw[:L], self.beta0).real
-        T = np.zeros((L + 1, n_in, L, n_out))
+        h1 = np.einsum('ok,dk,ka->doa', cw, pw[:L], self.beta1).real
+        h0 = np.einsum('ok,dk,ka->doa', cw, pw[:L], self.beta0).real
+        D = self.D[act]
+        T = np.zeros((L + 1, n_in, L, n_act))
         for jj in range(1, L + 1):
             for i in range(0, jj + 1):
-                blk = np.zeros((n_out, n_in))
+                blk = np.zeros((n_act, n_in))
                 if i >= 1:
                     blk += h1[jj - i]
                 if i <= jj - 1:
                     blk += h0[jj - 1 - i]
                 if i == jj:
-                    blk += self.D
+                    blk += D
                 T[i, :, jj - 1, :] = blk.T
-        T = T.reshape((L + 1) * n_in, L * n_out)
+        T = T.reshape((L + 1) * n_in, L * n_act)
         phiL = pw[L]
         out = (Er, P, T, phiL)
         self._blocked[L] = out
@@ -758,8 +773,16 @@ class DiscreteModal:
         if n_blocks > 0:
             Er, P, T, phiL = self._block_matrices(L)
             k_obs = self.n_observable
+            act = self.active_outputs
+            rest = np.setdiff1d(np.arange(n_out), act)
             uc = np.ascontiguousarray(u)
             row = uc.strides[0]
+            if not return_state:
+                # modes without an output only matter for the final state
+                m = k_obs
+                Er = Er[:, :2 * m]
+                q = q[:m].copy()
+                phiL = phiL[:m]
             for b0 in range(0, n_blocks, CHUNK_BLOCKS):
                 nb = min(CHUNK_BLOCKS, n_blocks - b0)
                 start = b0 * L
@@ -768,15 +791,22 @@ class DiscreteModal:
                     writeable=False).reshape(nb, (L + 1) * n_in)
                 Rc = (win @ Er).view(complex)
                 # block-start states: Q[0] = q, Q[b + 1] = phi^L Q[b] + Rc[b] (per mode)
+                # (a loop over blocks, vectorised over modes, is much faster here than
+                # one complex lfilter per mode)
                 Q = np.empty((nb, m), dtype=complex)
-                Q[0] = q
-                for k in range(m):
-                    col = lfilter(_ONE, [1.0, -phiL[k]], Rc[:, k], zi=[phiL[k] * q[k]])[0]
-                    Q[1:, k] = col[:-1]
-                    q[k] = col[-1]
+                for k in range(nb):
+                    Q[k] = q
+                    q = phiL * q + Rc[k]
                 Y = Q[:, :k_obs].view(float) @ P
                 Y += win @ T
-                y[start + 1:start + 1 + nb * L] = Y.reshape(nb * L, n_out)
+                Y = Y.reshape(nb * L, act.size)
+                rows = slice(start + 1, start + 1 + nb * L)
+                for i, o in enumerate(act):
+                    y[rows, o] = Y[:, i]
+                if rest.size:
+                    y[rows, rest] = uc[rows] @ self.D[rest].T
+        if not return_state and n_blocks > 0 and N > 1 + n_blocks * L:
+            q = np.concatenate([q, np.zeros(self.phi.size - q.size, dtype=complex)])
         for n in range(1 + n_blocks * L, N):
             q, y[n] = self.step(q, u[n - 1], u[n])
         return (y, q) if return_state else y

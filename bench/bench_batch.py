@@ -1,0 +1,118 @@
+"""
+Batch simulation speed: blocked modal simulation against scipy.signal.dlsim.
+
+The default tire (deformed, both controls on, wheel angle 0) is reduced as the
+Simulator reduces it, discretized by FOH at 10 kHz and driven by a band-limited road.
+Printed: seconds of simulated road per second of compute for the blocked simulation and
+for ``scipy.signal.dlsim`` on the same discrete system (real block-diagonal form), their
+ratio, the agreement of the two outputs and the per-sample ``step`` time.
+
+Usage: ``.venv/bin/python bench/bench_batch.py [--seconds S] [--dlsim-seconds S]
+[--blas-threads N]``.
+
+BLAS runs single-threaded by default (``OPENBLAS_NUM_THREADS=1``, set before numpy is
+imported): the matrix products here are medium-sized, and on a shared 2-core machine a
+second BLAS thread that is not scheduled in time stalls every product (measured: a 1 s
+record took 48 ms with two threads under load against 1.6 ms with one).
+"""
+
+import argparse
+import os
+import platform
+import time
+import warnings
+
+FS = 10000.0
+
+
+def road(n: int, seed: int = 0):
+    """Return a band-limited road height record [m] (sines plus smoothed noise)."""
+    import numpy as np
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / FS
+    noise = np.convolve(rng.normal(size=n), np.ones(10) / 10, mode='same')
+    return 2e-3 * np.sin(2 * np.pi * 11 * t) + 2e-4 * np.sin(2 * np.pi * 230 * t) + \
+        5e-5 * noise
+
+
+def best_of(fn, repeat: int) -> float:
+    """Return the shortest wall time of ``repeat`` calls [s]."""
+    best = float('inf')
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def main() -> int:
+    """Run the benchmark and print its figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--seconds', type=float, default=60.0,
+                        help='simulated road for the blocked simulation [s]')
+    parser.add_argument('--dlsim-seconds', type=float, default=1.0,
+                        help='simulated road for the dlsim baseline [s]')
+    parser.add_argument('--repeat', type=int, default=3, help='best of this many runs')
+    parser.add_argument('--blas-threads', default='1',
+                        help='OPENBLAS_NUM_THREADS for this run (default 1)')
+    args = parser.parse_args()
+    os.environ['OPENBLAS_NUM_THREADS'] = str(args.blas_threads)
+    import numpy as np
+    from scipy import signal
+
+    from tirecav_core.model import build_model
+    from tirecav_core.parameters import ModelConfig
+    from tirecav_core.simulation import SILENT_RTOL
+    from tirecav_core.statespace import ModalStateSpace
+    warnings.simplefilter('ignore')
+    cfg = ModelConfig.default().replace(controls__secondary_cavities__enabled=True,
+                                        controls__acoustic_damping__enabled=True)
+    start = time.perf_counter()
+    model = build_model(cfg)
+    built = time.perf_counter() - start
+    full = ModalStateSpace.from_system(model.system)
+    modal_s = time.perf_counter() - start - built
+    red = full.reduce(cfg.values['reduction.fmax_hz'], rtol=SILENT_RTOL)
+    disc = red.discretize(1.0 / FS)
+    print(f'machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, '
+          f'python {platform.python_version()}, numpy {np.__version__}, BLAS threads '
+          f'{args.blas_threads}')
+    print(f'model: {model.system.n_states} coordinates, build {built:.2f} s, modal form '
+          f'{modal_s:.2f} s; reduced to {red.n_modes} modes ({disc.n_observable} with an '
+          f'output) below {cfg.values["reduction.fmax_hz"]:g} Hz; fs {FS:g} Hz')
+
+    n_long = int(args.seconds * FS)
+    u_long = np.column_stack([road(n_long), np.zeros(n_long)])
+    disc.simulate(u_long[:10000])                      # block matrices, warm caches
+    t_long = best_of(lambda: disc.simulate(u_long), args.repeat)
+    rate = args.seconds / t_long
+    print(f'blocked simulate: {args.seconds:g} s of road in {t_long:.3f} s = '
+          f'{rate:.0f} x real time ({n_long / t_long / 1e6:.2f} M samples/s)')
+
+    n_short = int(args.dlsim_seconds * FS)
+    u = u_long[:n_short]
+    Ad, Bd, Cd, Dd = disc.to_real()
+    q0 = disc.equilibrium(u[0])
+    x0 = disc.real_state(q0, u[0])
+    t_ours = best_of(lambda: disc.simulate(u, q0=q0), args.repeat)
+    t_dlsim = best_of(lambda: signal.dlsim((Ad, Bd, Cd, Dd, 1.0 / FS), u, x0=x0), 1)
+    y = disc.simulate(u, q0=q0)
+    _, y_ref, _ = signal.dlsim((Ad, Bd, Cd, Dd, 1.0 / FS), u, x0=x0)
+    err = np.max(np.abs(y - y_ref)) / np.max(np.abs(y_ref))
+    print(f'same {args.dlsim_seconds:g} s record ({Ad.shape[0]} real states): blocked '
+          f'{t_ours * 1e3:.1f} ms, dlsim {t_dlsim * 1e3:.0f} ms, ratio '
+          f'{t_dlsim / t_ours:.0f} x; dlsim real-time factor {args.dlsim_seconds / t_dlsim:.1f}')
+    print(f'equality: max |y - y_dlsim| / max |y_dlsim| = {err:.2e} (required < 1e-9)')
+
+    q = q0.copy()
+    n_step = 20000
+    start = time.perf_counter()
+    for k in range(1, n_step):
+        q, _ = disc.step(q, u_long[k - 1], u_long[k])
+    per_step = (time.perf_counter() - start) / (n_step - 1)
+    print(f'per-sample step: {per_step * 1e6:.1f} us')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
