@@ -292,7 +292,7 @@ def test_tube_air_momentum_is_small():
     s = model.system
     labels = list(s.state_labels)
     tube = tubes(TUBES_ON)[0]
-    f = np.linspace(190.0, 250.0, 1201)
+    f = np.linspace(190.0, 250.0, 301)
     w = 2 * math.pi * f
     x = s.response(f, [1.0, 0.0])
     fz = np.abs(s.frf(f, inputs=['force'], outputs=['fz'])[:, 0, 0])

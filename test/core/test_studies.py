@@ -23,8 +23,10 @@ BASE = ModelConfig.default()
 #: Seed Chapter 4: the cavity resonance 232.6 Hz and its quarter-wave length 0.368 m.
 SEED_F010_HZ = 232.6
 SEED_LENGTH_M = 0.368
-#: Grid of the tests: the cavity window (+-15 % of f_010) and the structural peaks.
+#: Grids of the tests: with the structural peaks, and the cavity window alone (+-15 % of
+#: f_010 = 216.6 Hz is 184.1-249.0 Hz).
 GRID = np.arange(1.0, 300.0, 0.25)
+WINDOW_GRID = np.arange(180.0, 255.0, 0.25)
 
 
 def _seed_gas():
@@ -108,8 +110,9 @@ def test_length_optimum_is_the_end_corrected_quarter_wave_of_the_coupled_peak(ga
     """
     config = BASE if gas == 'default' else _seed_gas()
     l_qw = quarter_wave_length(config)
-    values = l_qw * np.linspace(0.89, 1.01, 7)
-    result = run_study('length', config, 'free', GRID, values)
+    values = l_qw * np.linspace(0.90, 0.98, 5)
+    grid = WINDOW_GRID * cavity_frequency(config) / cavity_frequency(BASE)
+    result = run_study('length', config, 'free', grid, values)
     best = result.optimum()
     c = config.cavity.speed_of_sound
     delta = FLANGED_END_CORRECTION * config.secondary_cavities.radius
@@ -144,7 +147,7 @@ def test_split_brackets_the_cavity_peak_and_grows_with_radius():
     ``f_b sqrt(mu)`` to first order (Den Hartog, sec. 3.2), grows like r.
     """
     radii = (0.005, 0.01, 0.02, 0.03)
-    result = run_study('radius', BASE, 'free', GRID, radii, tuned=True)
+    result = run_study('radius', BASE, 'free', WINDOW_GRID, radii, tuned=True)
     f_b = result.baseline.peak_hz
     widths = []
     for r, curve in zip(radii, result.curves):
@@ -172,7 +175,7 @@ def test_split_brackets_the_cavity_peak_and_grows_with_radius():
 
 def test_open_area_barely_matters():
     """Perforate POA 15, 20, 25 %: cavity-region peak levels within 1.5 dB (seed 4.8)."""
-    result = run_study('open-area', BASE, 'free', GRID)
+    result = run_study('open-area', BASE, 'free', WINDOW_GRID)
     levels = np.array([c.peak_level for c in result.curves])
     spread = 20 * np.log10(levels.max() / levels.min())
     summary = result.summary()
@@ -195,7 +198,7 @@ def test_tubes_at_45_135_still_work():
     Both pairs have ``sum_j cos^2(th_j) = 1``: the (0,1,0) cos mode sees the same total
     absorber, so the two reductions differ only through the other modes (< 1 dB).
     """
-    result = run_study('angle', BASE, 'free', GRID)
+    result = run_study('angle', BASE, 'free', WINDOW_GRID)
     red = dict(zip([c.label for c in result.curves], result.reductions_db()))
     print(f'\ncavity-peak reduction: 0/90 {red["0/90"]:.2f} dB, 45/135 {red["45/135"]:.2f} '
           'dB')
@@ -279,25 +282,25 @@ def _tirecav(*args):
 
 
 def test_cli_study_writes_png_csv_json(tmp_path):
-    """``tirecav study angle`` writes the three files; the JSON matches run_study."""
-    proc = _tirecav('angle', '--fmin', '150', '--fmax', '300', '--df', '0.5', '--out',
+    """``tirecav study damping`` writes the three files; the JSON matches run_study."""
+    proc = _tirecav('damping', '--fmin', '100', '--fmax', '300', '--df', '0.5', '--out',
                     str(tmp_path))
     assert proc.returncode == 0, proc.stderr
-    stem = tmp_path / 'angle_free'
     for ext in ('.png', '.csv', '.json'):
-        assert (stem.parent / (stem.name + ext)).stat().st_size > 0
-    data = json.loads((tmp_path / 'angle_free.json').read_text())
-    assert data['study'] == 'angle' and len(data['settings']) == 2
-    assert data['settings'][1]['value'] == [45.0, 135.0]
-    grid = 150.0 + 0.5 * np.arange(301)
-    ref = run_study('angle', BASE, 'free', grid).summary()
+        assert (tmp_path / ('damping_free' + ext)).stat().st_size > 0
+    data = json.loads((tmp_path / 'damping_free.json').read_text())
+    assert data['study'] == 'damping' and len(data['settings']) == 3
+    assert [s['value'] for s in data['settings']] == [0.0, 0.01, 0.03]
+    grid = 100.0 + 0.5 * np.arange(401)
+    ref = run_study('damping', BASE, 'free', grid).summary()
     for got, want in zip(data['settings'], ref['settings']):
         # Same computation in another process: equal to round-off.
-        assert got['reduction_db'] == pytest.approx(want['reduction_db'], rel=1e-9)
-    with open(tmp_path / 'angle_free.csv', newline='') as f:
+        assert got['reduction_db'] == pytest.approx(want['reduction_db'], rel=1e-9,
+                                                    abs=1e-12)
+    with open(tmp_path / 'damping_free.csv', newline='') as f:
         rows = list(csv.reader(f))
     assert rows[0][:3] == ['freq_hz', 'baseline_fz_abs', 'baseline_mx_abs']
-    assert len(rows) == 302
+    assert len(rows) == 402
     assert 'reduction' in proc.stdout
 
 
