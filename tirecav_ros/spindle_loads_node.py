@@ -86,6 +86,10 @@ _RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 _LOG_THROTTLE_S = 1.0
 
+#: Longest wait for the simulator to assemble the variant of a control change [s]; the
+#: change is applied after it regardless (the simulator then assembles it itself).
+PREPARE_TIMEOUT_S = 300.0
+
 
 def stream_qos(depth: int) -> QoSProfile:
     """Return :data:`STREAM_QOS` with history depth ``depth`` [messages]."""
@@ -318,10 +322,6 @@ class SpindleLoadsNode(Node):
     ----------
     node_name : str
         Node name (default ``spindle_loads``, the section name of the parameters file).
-    simulator : tirecav_core.simulation.Simulator, optional
-        A simulator built from exactly the node's parameters, to reuse its precomputed
-        variants (in-process tools and tests); it is reset and set to the configured
-        controls. Default: the node builds its own.
     **kwargs
         Passed to :class:`rclpy.node.Node` (``namespace``, ``context``,
         ``parameter_overrides``, ``cli_args``, ...).
@@ -334,18 +334,17 @@ class SpindleLoadsNode(Node):
 
     """
 
-    def __init__(self, node_name: str = NODE_NAME, simulator: Any = None,
-                 **kwargs: Any) -> None:
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self._lock = threading.Lock()
         self._sim = None
         try:
-            self._setup(simulator)
+            self._setup()
         except BaseException:
             self.destroy_node()
             raise
 
-    def _setup(self, simulator: Any) -> None:
+    def _setup(self) -> None:
         """Declare parameters, build the simulator, create the topics."""
         self._check_unknown_overrides()
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -366,18 +365,9 @@ class SpindleLoadsNode(Node):
                             'joint_messages': 0, 'joint_rejected_nonfinite': 0,
                             'joint_missing': 0}
 
+        from tirecav_core.simulation import Simulator
         started = time.perf_counter()
-        if simulator is None:
-            from tirecav_core.simulation import Simulator
-            simulator = Simulator(config, case='deformed')
-        else:
-            theirs = getattr(simulator, 'config', None) or getattr(simulator, '_config', None)
-            if theirs is None or dict(theirs.values) != dict(config.values):
-                raise ParameterError('simulator', 'was built from other parameters than '
-                                     "the node's")
-            simulator.reset()
-            simulator.set_controls({k: values[k] for k in RUNTIME_PARAMETERS})
-        self._sim = simulator
+        self._sim = Simulator(config, case='deformed')
         self.build_time_s = time.perf_counter() - started
         self._preload = np.asarray(self._sim.preload, dtype=float)
         self._requested = dict(self._sim.controls)
@@ -443,11 +433,12 @@ class SpindleLoadsNode(Node):
         """
         Post-set callback: hand accepted run-time changes to the simulator.
 
-        A change whose variants exist already applies at once (from the next road
-        sample). A new acoustic loss factor first needs its variants assembled, which
-        takes seconds: that runs on a worker thread while the stream goes on with the
-        old controls, and the change applies from the first sample after it is ready.
-        Later changes queue behind it, so changes always apply in order.
+        A change whose simulator variant is built already applies at once, from the next
+        road sample. Otherwise the variant is assembled first (seconds; the simulator's
+        background builder, a new loss factor queued to it): a worker thread waits for
+        it while the stream goes on with the old controls, and the change applies from
+        the first sample after it is ready. Later changes queue behind it, so changes
+        always apply in order.
         """
         if self._sim is None:
             return
@@ -457,17 +448,35 @@ class SpindleLoadsNode(Node):
             return
         with self._lock:
             self._requested.update(changes)
-            loss = None
-            if self._requested['controls.acoustic_damping.enabled']:
-                loss = self._requested['controls.acoustic_damping.loss_factor']
-                if loss in {k[3] for k in self._sim.variants if k[2]}:
-                    loss = None
-            if loss is None and self._controls_pending == 0:
+            target = dict(self._requested)
+            if self._controls_pending == 0 and self._variant_ready(target):
                 self._set_controls(changes)
                 return
             self._controls_pending += 1
         self.get_logger().info(f'preparing controls {changes} (applied when ready)')
-        self._worker.submit(self._apply_later, changes, loss)
+        self._worker.submit(self._apply_later, changes, target)
+
+    def _variant_key(self, controls: Dict[str, Any]) -> tuple:
+        """
+        Return the simulator variant key of ``controls`` at the current wheel angle.
+
+        ``(cavity, tubes, damping, loss factor or None, angle index or None)`` as
+        documented by ``tirecav_core.simulation.Variant``; tubes in a coupled cavity
+        depend on the wheel angle (grid of ``n_angles`` steps).
+        """
+        cavity = bool(controls['cavity.enabled'])
+        tubes = bool(controls['controls.secondary_cavities.enabled'])
+        damping = bool(controls['controls.acoustic_damping.enabled'])
+        loss = float(controls['controls.acoustic_damping.loss_factor']) if damping else None
+        index = None
+        n = int(getattr(self._sim, 'n_angles', 1))
+        if cavity and tubes and n > 1:
+            index = int(round(self._angle / self._sim.angle_step_rad)) % n
+        return (cavity, tubes, damping, loss, index)
+
+    def _variant_ready(self, controls: Dict[str, Any]) -> bool:
+        """Return whether switching to ``controls`` needs no assembly."""
+        return self._variant_key(controls) in self._sim.variants
 
     def _set_controls(self, changes: Dict[str, Any]) -> None:
         """Apply controls now (the caller holds the lock)."""
@@ -478,11 +487,14 @@ class SpindleLoadsNode(Node):
             return
         self.get_logger().info(f'controls now {self._controls_text()}')
 
-    def _apply_later(self, changes: Dict[str, Any], loss: Optional[float]) -> None:
-        """Worker thread: assemble the variants of ``loss``, then apply ``changes``."""
+    def _apply_later(self, changes: Dict[str, Any], target: Dict[str, Any]) -> None:
+        """Worker thread: wait until the variant of ``target`` is built, then apply."""
         try:
-            if loss is not None:
-                self._sim.prepare_loss_factor(loss)
+            if target['controls.acoustic_damping.enabled']:
+                self._sim.prepare_loss_factor(target['controls.acoustic_damping.loss_factor'])
+            deadline = time.monotonic() + PREPARE_TIMEOUT_S
+            while not self._variant_ready(target) and time.monotonic() < deadline:
+                time.sleep(0.02)
             with self._lock:
                 self._set_controls(changes)
         except TirecavError as exc:

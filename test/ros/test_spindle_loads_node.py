@@ -35,7 +35,7 @@ FRAME = 'wheel_hub'
 # -------------------------------------------------------------------------- helpers
 
 
-def in_process_node(ros, *overrides, params=(), namespace=None, simulator=None):
+def in_process_node(ros, *overrides, params=(), namespace=None):
     """
     Build the node in the test's Context.
 
@@ -49,7 +49,7 @@ def in_process_node(ros, *overrides, params=(), namespace=None, simulator=None):
     for text in overrides:
         args += ['-p', text]
     node = SpindleLoadsNode(context=ros.context, cli_args=args, use_global_arguments=False,
-                            namespace=namespace, simulator=simulator)
+                            namespace=namespace)
     ros.add_node(node)
     return node
 
@@ -67,39 +67,29 @@ def config_with(values=None):
     return ModelConfig.from_yaml(CONFIG).with_values(values or {})
 
 
-@pytest.fixture(scope='module')
-def physics_simulator():
-    """
-    Return one Simulator of the full default model for the physics tests.
-
-    Building it takes seconds; each test gets a fresh node (own domain) around it, which
-    resets its state and sets the configured controls.
-    """
-    from tirecav_core.simulation import Simulator
-    return Simulator(config_with(PHYSICS), 'deformed')
-
-
-def physics_node(ros, simulator):
-    """Return an in-process node of the physics configuration around ``simulator``."""
-    return in_process_node(ros, *(f'{k}:={v}' for k, v in PHYSICS.items()),
-                           simulator=simulator)
+_SYSTEMS = {}
 
 
 def viscous_system(values=None):
     """
-    Return the viscous-equivalent assembled system of a configuration.
+    Return the viscous-equivalent assembled system of a configuration (cached per values).
 
     The node integrates the time-domain form, in which the loss factors are replaced by
     modal viscous damping (``AssembledSystem.viscous_equivalent``); its frequency-domain
     solution ``frf`` is the steady state the node must reach.
     """
     from tirecav_core.model import build_model
-    return build_model(config_with(values), 'deformed').system.viscous_equivalent()
+    key = tuple(sorted((values or {}).items()))
+    if key not in _SYSTEMS:
+        _SYSTEMS[key] = build_model(config_with(values), 'deformed').system \
+            .viscous_equivalent()
+    return _SYSTEMS[key]
 
 
 def fz_frf(system, freq_hz):
-    """Return ``H_fz,road(f)`` [N/m] of a system (frequency-domain solver)."""
-    return system.frf(np.asarray(freq_hz, float), inputs=['road'], outputs=['fz'])[:, 0, 0]
+    """Return ``H_fz,road(f)`` [N/m] of a system (dense frequency-domain solve per f)."""
+    return system.frf(np.asarray(freq_hz, float), inputs=['road'], outputs=['fz'],
+                      method='direct')[:, 0, 0]
 
 
 def slow_poles(system, t_start):
@@ -144,10 +134,12 @@ def fit_phasors(t, y, freq_hz, poles=()):
     return coef[1 + 2 * k] - 1j * coef[2 + 2 * k]
 
 
-def cavity_peak_hz(system, band=(200.0, 240.0), step=0.5):
-    """Return the frequency of the largest |H_fz,road| in ``band`` on a ``step`` grid [Hz]."""
-    f = np.arange(band[0], band[1] + step / 2, step)
-    return float(f[np.argmax(np.abs(fz_frf(system, f)))])
+def cavity_peak_hz(system, band=(190.0, 250.0)):
+    """Return the frequency of the largest |H_fz,road| in ``band``, on a 0.5 Hz grid [Hz]."""
+    coarse = np.arange(band[0], band[1] + 1.0, 2.0)
+    f0 = coarse[np.argmax(np.abs(fz_frf(system, coarse)))]
+    fine = np.arange(f0 - 2.0, f0 + 2.25, 0.5)
+    return float(fine[np.argmax(np.abs(fz_frf(system, fine)))])
 
 
 def stamps_of(msgs):
@@ -301,32 +293,35 @@ def _stream_sines(wheel, t, z, pauses=None):
 
 @pytest.mark.dds
 @pytest.mark.slow
-def test_sine_response_matches_frf(ros, physics_simulator):
+def test_sine_response_matches_frf(ros, start_process):
     """
     Steady-state |F_z| of road sines at 60, 150 Hz, the cavity peak and 300 Hz is |H|.
 
-    One multisine (0.1 mm per component: the model is linear and far from loss of
-    contact, so the components superpose) sampled at 5 kHz for 1.6 s through the node;
-    amplitudes fitted by least squares on 0.6..1.6 s, with the free responses of the
-    poles that have not decayed by then (the default cavity mode has a time constant of
-    about a second) as nuisance terms. Expected: the frequency-domain solution of the
-    viscous-equivalent assembled system, the system the time domain integrates.
-    Tolerance 2 % (first-order-hold discretization, modal reduction with static
-    correction).
+    The full default model, node started from the console script. One multisine (0.1 mm
+    per component: the model is linear and far from loss of contact, so the components
+    superpose) sampled at 5 kHz for 1 s; amplitudes fitted by least squares on 0.4..1 s,
+    with the free responses of the poles that have not decayed by then (the default
+    cavity mode has a time constant of about a second) as nuisance terms. Expected: the
+    frequency-domain solution of the viscous-equivalent assembled system, the system the
+    time domain integrates. Tolerance 2 %: the first-order-hold discretization at 5 kHz
+    accounts for 0.7 % at the cavity peak (0.2 % at 10 kHz: it falls as 1/fs^2).
     """
-    system = viscous_system(PHYSICS)
+    overrides = [a for k, v in PHYSICS.items() for a in ('-p', f'{k}:={v}')]
+    start_process(node_argv('--params-file', CONFIG, *overrides))
+    system = viscous_system(PHYSICS)              # built while the node builds its own
     f_cav = cavity_peak_hz(system)
     freqs = [60.0, 150.0, f_cav, 300.0]
-    physics_node(ros, physics_simulator)
+    H = fz_frf(system, freqs)
+    poles = slow_poles(system, 0.4)
     wheel = ros.wheel('')
     wheel.handshake()
-    t = np.arange(int(1.6 * FS_HZ)) / FS_HZ
+    t = np.arange(int(1.0 * FS_HZ)) / FS_HZ
     z = sum(1e-4 * np.sin(2 * np.pi * f * t) for f in freqs)
     fz = _stream_sines(wheel, t, z)
-    sel = t >= 0.6
+    sel = t >= 0.4
     U = fit_phasors(t[sel], z[sel], freqs)
-    Y = fit_phasors(t[sel], fz[sel], freqs, slow_poles(system, 0.6))
-    ratio = np.abs(Y / U) / np.abs(fz_frf(system, freqs))
+    Y = fit_phasors(t[sel], fz[sel], freqs, poles)
+    ratio = np.abs(Y / U) / np.abs(H)
     print(f'|H_node| / |H_frf| at {freqs} Hz: {np.round(ratio, 4)}')
     np.testing.assert_allclose(ratio, 1.0, rtol=0.02, err_msg=f'at {freqs} Hz')
 
@@ -336,39 +331,47 @@ def _set_ok(wheel, values):
     assert all(r.successful for r in results), [r.reason for r in results]
 
 
+def _text(value):
+    return ('true' if value else 'false') if isinstance(value, bool) else f'{value:.6g}'
+
+
 @pytest.mark.dds
 @pytest.mark.slow
-def test_controls_switch_cavity_amplitude_as_frfs_predict(ros, physics_simulator):
+def test_controls_switch_cavity_amplitude_as_frfs_predict(ros, start_process, small_params):
     """
     Each run-time control changes the cavity-peak amplitude by the FRF ratio, no gap.
 
-    A road sine at the default cavity peak (0.1 mm, 5 kHz) through the node; the
-    parameters are set through /spindle_loads/set_parameters between two known samples
-    (the stream pauses until every earlier sample is answered, and until the node reports
-    the change active). Each segment lasts 1 s; its amplitude is fitted on the last
-    0.6 s with the poles of that configuration that have not decayed 0.4 s after the
-    switch as nuisance terms. The ratio of each segment to the previous one must equal
-    the ratio of the two configurations' FRFs within 2 % (the tolerance of the FRF test).
+    The coarse mode set (its cavity peak and controls behave like the default's; it
+    builds in a second), node from the console script. A road sine at the cavity peak
+    (0.1 mm, 5 kHz); each parameter is set through /spindle_loads/set_parameters between
+    two known samples: the stream pauses until every earlier sample is answered and the
+    node's diagnostics report the change active. Each segment lasts 0.7 s; its amplitude
+    is fitted on the last 0.45 s with the poles of its configuration that have not
+    decayed by then as nuisance terms. The ratio of each segment to the previous one must
+    equal the ratio of the two configurations' FRFs within 2 % (the tolerance of the FRF
+    test; the discretization factor at one frequency largely cancels in the ratio).
     """
     lf = 'controls.acoustic_damping.loss_factor'
     steps = [{}, {'controls.acoustic_damping.enabled': True}, {lf: 0.1},
              {'controls.secondary_cavities.enabled': True},
              {'controls.acoustic_damping.enabled': False}, {'cavity.enabled': False}]
-    seg_s, fit_s = 1.0, 0.6
+    start_process(node_argv('--params-file', CONFIG, '--params-file', small_params,
+                            '-p', 'diagnostics_period_s:=0.1'))
+    seg_s, fit_s = 0.7, 0.45
     per_seg = int(round(seg_s * FS_HZ))
-    values, systems = dict(PHYSICS), []
+    values, systems = dict(SMALL), []
     for change in steps:
         values.update(change)
         systems.append(viscous_system(values))
     f_cav = cavity_peak_hz(systems[0])
-    node = physics_node(ros, physics_simulator)
     wheel = ros.wheel('')
     wheel.handshake()
 
     def switch(change):
+        ros.diagnostics.clear()
         _set_ok(wheel, change)
-        ros.spin_until(lambda: (node.controls_pending == 0 and all(
-            node.controls[k] == v for k, v in change.items())), 120.0, f'{change} active')
+        last_status(ros, '/spindle_loads', lambda v: v['controls_pending'] == '0' and all(
+            v[f'active.{k}'] == _text(x) for k, x in change.items()), timeout=120.0)
     pauses = {s * per_seg: (lambda c=c: switch(c)) for s, c in enumerate(steps) if c}
     t = np.arange(per_seg * len(steps)) / FS_HZ
     z = 1e-4 * np.sin(2 * np.pi * f_cav * t)
