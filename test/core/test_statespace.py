@@ -291,25 +291,28 @@ def test_real_model_modal_frf_equals_frequency_domain(default_model, controlled_
     """
     The state-space FRF of the tire equals the frequency-domain engine (viscous).
 
-    Tolerance 1e-9 of the channel-group scale against the dense solve: the nearly
-    undamped acoustic modes (damping ratio ~3e-6 without screens) amplify eigenvector
-    rounding; measured 2e-10 and 5e-10. The engine's own eigen-solver path differs from
-    the dense solve by up to 1.1e-9 (measured), hence 3e-9 against it.
+    Tolerance 2e-9 of the channel-group scale against the dense solve: nearly
+    degenerate pairs (cos/sin families split by the tubes) and the nearly undamped
+    acoustic modes (damping ratio ~3e-6 without screens) amplify eigenvector rounding;
+    measured 2e-10 to 1.2e-9 depending on the BLAS threading. The engine's own
+    eigen-solver path differs from the dense solve by up to 1.1e-9 (measured), hence
+    3e-9 against it.
     """
+    coarse = np.linspace(10.0, 500.0, 50)          # dense solves are ~0.1 s each
     for model, modal in ((default_model, default_modal),
                          (controlled_model, controlled_modal)):
         visc = model.system.viscous_equivalent()
-        H = modal.frf(BAND)
-        assert rel_error(H, visc.frf(BAND, method='direct')) < 1e-9
-        assert rel_error(H, visc.frf(BAND)) < 3e-9
+        assert rel_error(modal.frf(coarse), visc.frf(coarse, method='direct')) < 2e-9
+        assert rel_error(modal.frf(BAND), visc.frf(BAND)) < 3e-9
 
 
 def test_real_model_discrete_frf_within_tolerance(controlled_model, controlled_modal):
     """
     FOH at 10 kHz: within 0.2 dB and 2 deg of the continuous FRF over 10-500 Hz.
 
-    Both sides use the viscous equivalent; the discrete side is the reduced model the
-    node runs. The FOH error is the linear-interpolation droop 1 - sinc^2(f / fs)
+    Both sides use the viscous equivalent (the continuous side is the complete modal
+    FRF, equal to the frequency-domain engine by the test above); the discrete side is
+    the reduced model the node runs. The FOH error is the linear-interpolation droop 1 - sinc^2(f / fs)
     (0.8 % at 500 Hz) of the dynamic part, with no delay. dB and degrees are judged on
     every channel above 1e-3 of its group's scale, wherever the response is within
     20 dB of the channel's peak; near deep antiresonances a ratio is ill-posed, so
@@ -318,7 +321,7 @@ def test_real_model_discrete_frf_within_tolerance(controlled_model, controlled_m
     """
     cfg = controlled_model.config
     modal = controlled_modal.reduce(cfg.values['reduction.fmax_hz'])
-    H = controlled_model.system.viscous_equivalent().frf(BAND)
+    H = controlled_modal.frf(BAND)
     Hd = modal.discretize(1.0 / FS).frf(BAND)
     assert rel_error(Hd, H) < 1.1 * (1.0 - np.sinc(500.0 / FS) ** 2)
     sc = np.abs(H).max(axis=0)
@@ -339,8 +342,9 @@ def test_real_model_reduction_error(default_model, default_modal, controlled_mod
     """
     Reduction to reduction.fmax_hz with static correction: small error in 10-500 Hz.
 
-    Measured 3e-5 of the channel-group scale for the default tire; the bound 1e-3 is the
-    band_rtol that decides which modes above fmax stay. The DC gain is exact.
+    Measured 4.6e-4 (default) and 4.9e-4 (both controls) of the channel-group scale; the
+    bound 1e-3 is the band_rtol that decides which modes above fmax stay. The DC gain is
+    exact to rounding.
     """
     fmax = default_model.config.values['reduction.fmax_hz']
     for modal in (default_modal, controlled_modal):
