@@ -313,8 +313,9 @@ def test_real_model_discrete_frf_within_tolerance(controlled_model, controlled_m
     Both sides use the viscous equivalent (the continuous side is the complete modal
     FRF, equal to the frequency-domain engine by the test above); the discrete side is
     the reduced model the node runs. The FOH error is the linear-interpolation droop
-    1 - sinc^2(f / fs) (0.8 % at 500 Hz) of the dynamic part, with no delay. dB and degrees are judged on
-    every channel above 1e-3 of its group's scale, wherever the response is within
+    1 - sinc^2(f / fs) (0.8 % at 500 Hz) of the dynamic part, with no delay. dB and
+    degrees are judged on every channel above 1e-3 of its group's scale, wherever the
+    response is within
     20 dB of the channel's peak; near deep antiresonances a ratio is ill-posed, so
     there the complex error is bounded by the droop law instead: at most
     1.1 (1 - sinc^2(0.05)) of the group scale.
