@@ -355,8 +355,9 @@ class Simulator:
 
     @property
     def variants(self) -> Mapping[tuple, Variant]:
-        """Return the precomputed variants by key (read-only view)."""
-        return dict(self._variants)
+        """Return a snapshot of the variants built so far, by key."""
+        with self._lock:
+            return dict(self._variants)
 
     # ------------------------------------------------------------------ controls
 
