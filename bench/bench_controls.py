@@ -57,6 +57,17 @@ def main() -> None:
     print(f'assembly, deformed tire, two tubes + perforate: {t * 1e3:.0f} ms (median of 3), '
           f'{n} states')
 
+    n = system.n_states
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(system.M, system.K + 1j * system.K_loss),
+                   -np.linalg.solve(system.M, system.C)]])
+    t = 1.0 / np.sqrt(np.abs(np.diag(system.M)))
+    T = np.block([[np.diag(t), np.zeros((n, n))], [np.zeros((n, n)), np.diag(t)]])
+    cond = np.linalg.cond(np.linalg.eig(A)[1])
+    cond_b = np.linalg.cond(np.linalg.eig(np.linalg.solve(T, A @ T))[1])
+    print(f'condition number of the first-order eigenvectors (two tubes, perforate): '
+          f'{cond:.1e} in the model coordinates, {cond_b:.1e} with unit mass diagonal')
+
     freq = np.linspace(1.0, 1000.0, 4000)
 
     def frf_perforate():

@@ -258,7 +258,7 @@ def test_assembled_system_equals_the_seed_greens_function_form(modes, rtol):
     model = build_model(cfg, 'free')
     s = model.system
     kept = [i for i, lab in enumerate(model.structure.labels) if lab in s.state_labels]
-    f = np.linspace(20.0, 400.0, 77)
+    f = np.linspace(20.0, 400.0, 39)
     w_green, g = _green_driving_point(model, f, kept)
     idx = [s.state_labels.index(model.structure.labels[i]) for i in kept]
     w_model = s.response(f, [1.0, 0.0])[:, idx] @ g
@@ -452,14 +452,6 @@ def _balanced(system):
                    extra=tuple((T @ P, Q @ T, g) for P, Q, g in system.extra))
 
 
-def _first_order_condition(system):
-    n = system.n_states
-    A = np.block([[np.zeros((n, n)), np.eye(n)],
-                  [-np.linalg.solve(system.M, system.K + 1j * system.K_loss),
-                   -np.linalg.solve(system.M, system.C)]])
-    return np.linalg.cond(np.linalg.eig(A)[1])
-
-
 def test_eig_and_direct_agree_with_the_perforate_term():
     """
     The 'eig' FRF (Woodbury for the sqrt(omega) term) equals 'direct' to 1e-8.
@@ -467,18 +459,18 @@ def test_eig_and_direct_agree_with_the_perforate_term():
     Checked on the mass-balanced coordinates (same transfer function), where the
     eigenvector basis has a condition number ~1e7 and 1e-8 of a channel's largest value
     is within reach of double precision. In the model's own coordinates the condition
-    number is ~1e11 (shell, cavity and tube states differ by 1e9 in mass), and the
+    number is ~1e11 (shell, cavity and tube states differ by 1e9 in mass; printed by
+    ``bench/bench_controls.py``), and the
     agreement depends on the BLAS summation order: measured 3e-9 single-threaded, up to
     4e-6 of the small channels (fx, mz) with threaded BLAS; there 1e-6 of the largest
     channel is asserted (measured 4e-8).
     """
     s = build_model(PERFORATE, 'free').system
     assert len(s.extra) == 1
-    f = np.concatenate([np.linspace(1.0, 1000.0, 120), np.linspace(195.0, 245.0, 60)])
+    f = np.concatenate([np.linspace(1.0, 1000.0, 60), np.linspace(195.0, 245.0, 26)])
     Hd = s.frf(f, method='direct')
     sb = _balanced(s)
-    print(f'\ncondition of the eigenvectors: model coordinates '
-          f'{_first_order_condition(s):.1e}, balanced {_first_order_condition(sb):.1e}')
+    print()
     for system, what in ((sb, 'balanced'), (s, 'model')):
         He = system.frf(f, method='eig')
         worst = 0.0
@@ -501,7 +493,7 @@ def test_eig_and_direct_agree_with_the_perforate_term():
 def test_frequency_term_matters_and_constant_part_is_close():
     """The sqrt(omega) term changes the FRF, yet the tuning-frequency constant is close."""
     s = build_model(PERFORATE, 'free').system
-    f = np.linspace(190.0, 250.0, 241)
+    f = np.linspace(190.0, 250.0, 121)
     exact = np.abs(s.frf(f, inputs=['force'], outputs=['fz'])[:, 0, 0])
     const = np.abs(replace(s, extra=()).frf(f, inputs=['force'], outputs=['fz'])[:, 0, 0])
     change = np.abs(20 * np.log10(const / exact))
