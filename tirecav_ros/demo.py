@@ -40,14 +40,21 @@ from tirecav_core.errors import InputError, ParameterError, TirecavError
 #: Controls the demo can switch on half-way (parameter names).
 CONTROLS = {'acoustic_damping': 'controls.acoustic_damping.enabled',
             'secondary_cavities': 'controls.secondary_cavities.enabled'}
-#: Frequency band of the cavity resonance whose level is reported [Hz].
-CAVITY_BAND_HZ = (190.0, 250.0)
+#: Where the cavity peak is searched for (largest |H_fz,road| of the model) [Hz].
+CAVITY_SEARCH_HZ = (190.0, 250.0)
+#: Half-width of the cavity band around the peak whose F_z level is reported [Hz].
+CAVITY_HALF_BAND_HZ = 5.0
 #: Content of the road below this frequency is followed by the suspension [Hz].
 HUB_FOLLOWS_BELOW_HZ = 4.0
 #: Samples sent but not yet answered, at most (below the QoS depth of 1000).
 WINDOW = 800
 #: Skipped after the start and after the switch before the spectra [s].
 SETTLE_S = 0.3
+#: Wheel-angle grid of the rotating-tube variants [deg]. The demo sends no joint_states,
+#: so the wheel stays at angle 0 and only the first grid angle is used; a coarse grid
+#: keeps the simulator's background assembly of the others (minutes at the default 5 deg)
+#: from competing with the real-time stream.
+ANGLE_STEP_DEG = 90.0
 
 _REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -83,6 +90,24 @@ def road_input(config_path: str, iso_class: str, speed_kmh: float, duration_s: f
     return np.fft.irfft(spec, z.size)
 
 
+def cavity_peak_hz(config_path: str) -> float:
+    """
+    Return the cavity peak of the model: the largest |H_fz,road| in the search band [Hz].
+
+    Frequency-domain solution of the assembled system (``AssembledSystem.frf``) on a
+    1 Hz grid, refined to 0.25 Hz.
+    """
+    from tirecav_core.model import build_model
+    from tirecav_core.parameters import ModelConfig
+    system = build_model(ModelConfig.from_yaml(config_path), 'deformed').system
+
+    def best(f):
+        h = system.frf(f, inputs=['road'], outputs=['fz'], method='direct')[:, 0, 0]
+        return float(f[np.argmax(np.abs(h))])
+    f0 = best(np.arange(CAVITY_SEARCH_HZ[0], CAVITY_SEARCH_HZ[1] + 0.5, 1.0))
+    return best(np.arange(f0 - 1.0, f0 + 1.125, 0.25))
+
+
 def band_level_db(freq: np.ndarray, psd: np.ndarray, band: Sequence[float]) -> float:
     """Return ``10 log10`` of the PSD integrated over ``band`` [dB re 1 N^2]."""
     sel = (freq >= band[0]) & (freq <= band[1])
@@ -113,13 +138,29 @@ class _Client:
                                       self.received.append, qos)
         self.set_client = self.node.create_client(SetParameters,
                                                   '/spindle_loads/set_parameters')
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.diagnostics: List = []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append,
+                                      10)
+        # The executor spins on its own thread (rclpy.spin-style: several ready callbacks
+        # per wait); the main thread paces the road and polls.
+        import threading
+        self._thread = threading.Thread(target=self._spin, daemon=True, name='demo-spin')
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
 
     def spin_until(self, predicate, timeout: float, what: str) -> None:
         end = time.monotonic() + timeout
         while not predicate():
             if time.monotonic() > end:
                 raise InputError(f'demo: timed out after {timeout:g} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.005)
+            time.sleep(0.001)
 
     def set_parameter(self, name: str, value) -> None:
         from rcl_interfaces.srv import SetParameters
@@ -132,9 +173,25 @@ class _Client:
         if not result.successful:
             raise ParameterError(name, f'the node refused the change: {result.reason}')
 
+    def wait_active(self, name: str, value, timeout: float) -> None:
+        """Wait until the node's diagnostics report the control ``name`` active."""
+        from tirecav_ros.conversions import values_of
+        text = ('true' if value else 'false') if isinstance(value, bool) else f'{value:.6g}'
+        self.diagnostics.clear()
+
+        def active() -> bool:
+            for msg in self.diagnostics:
+                for st in msg.status:
+                    v = values_of(st.values)
+                    if v.get(f'active.{name}') == text and v.get('controls_pending') == '0':
+                        return True
+            return False
+        self.spin_until(active, timeout, f'{name} to become active')
+
     def close(self) -> None:
         import rclpy
         self.executor.shutdown(timeout_sec=1.0)
+        self._thread.join(timeout=5.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
@@ -177,8 +234,8 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
                              f'{control!r}')
     if not (math.isfinite(duration_s) and 1.0 <= duration_s <= 60.0):
         raise ParameterError('--duration', f'expected 1 to 60 s, got {duration_s!r}')
-    if not (math.isfinite(rate_hz) and 2.0 * CAVITY_BAND_HZ[1] < rate_hz <= 20000.0):
-        raise ParameterError('--rate', f'expected {2 * CAVITY_BAND_HZ[1]:g} to 20000 Hz, '
+    if not (math.isfinite(rate_hz) and 2.0 * CAVITY_SEARCH_HZ[1] < rate_hz <= 20000.0):
+        raise ParameterError('--rate', f'expected {2 * CAVITY_SEARCH_HZ[1]:g} to 20000 Hz, '
                              f'got {rate_hz!r}')
     config_path = config_path or default_config_path()
     ensure_parent(os.path.join(out_dir, 'x'))
@@ -195,20 +252,23 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
     with open(log_path, 'wb') as log:
         proc = subprocess.Popen(
             [sys.executable, '-m', 'tirecav_ros.spindle_loads_node', '--ros-args',
-             '--params-file', config_path, '-p', 'diagnostics_period_s:=1.0'],
+             '--params-file', config_path, '-p', 'diagnostics_period_s:=0.2',
+             '-p', f'reduction.angle_step_deg:={ANGLE_STEP_DEG}'],
             env=env, stdout=log, stderr=subprocess.STDOUT)
         client = None
         try:
             client = _Client(domain)
+            f_cav = cavity_peak_hz(config_path)       # while the node builds its model
             client.spin_until(
                 lambda: (client.road.get_subscription_count() >= 1
                          and client.node.count_publishers('/spindle_wrench') >= 1
                          and client.set_client.service_is_ready()),
                 30.0, 'the node to start (see node.log)')
             startup_s = time.monotonic() - started
-            client.executor.spin_once(timeout_sec=0.2)
+            time.sleep(0.2)
             t0_ns = time.time_ns()
             switch_sent = None
+            switch_wait_s = 0.0
             wall0 = time.perf_counter()
             i = 0
             while i < n:
@@ -220,15 +280,17 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
                                       'the wrenches before the switch')
                     paused = time.perf_counter()
                     client.set_parameter(CONTROLS[control], True)
+                    client.wait_active(CONTROLS[control], True, 45.0)
                     switch_sent = i
-                    wall0 += time.perf_counter() - paused     # keep the real-time pace
+                    switch_wait_s = time.perf_counter() - paused
+                    wall0 += switch_wait_s                    # keep the real-time pace
                 due = min(n, int((time.perf_counter() - wall0) * rate_hz) + 1)
                 if switch_sent is None:
                     due = min(due, half)
                 while i < due and i - len(client.received) < WINDOW:
                     client.road.publish(conversions.road_msg(t0_ns + i * period_ns, z[i]))
                     i += 1
-                client.executor.spin_once(timeout_sec=0.0005)
+                time.sleep(0.0005)
             stream_s = time.perf_counter() - wall0
             client.spin_until(lambda: len(client.received) >= n, 20.0, 'all wrenches')
         finally:
@@ -258,24 +320,26 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
     _, p_a = welch(fz[half + settle:], fs=rate_hz, nperseg=nper)
     _, r_b = welch(z[settle:half], fs=rate_hz, nperseg=nper)
     _, r_a = welch(z[half + settle:], fs=rate_hz, nperseg=nper)
-    before = band_level_db(f_b, p_b, CAVITY_BAND_HZ)
-    after = band_level_db(f_b, p_a, CAVITY_BAND_HZ)
+    band = (f_cav - CAVITY_HALF_BAND_HZ, f_cav + CAVITY_HALF_BAND_HZ)
+    before = band_level_db(f_b, p_b, band)
+    after = band_level_db(f_b, p_a, band)
+    wide = [band_level_db(f_b, p, CAVITY_SEARCH_HZ) for p in (p_b, p_a)]
     # The two halves see different stretches of road: the change of the transmissibility
     # (F_z PSD over road PSD) removes that difference.
-    trans_change = (after - before) - (band_level_db(f_b, r_a, CAVITY_BAND_HZ)
-                                       - band_level_db(f_b, r_b, CAVITY_BAND_HZ))
+    trans_change = (after - before) - (band_level_db(f_b, r_a, band)
+                                       - band_level_db(f_b, r_b, band))
 
     png = os.path.join(out_dir, 'fz_spectrum.png')
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.semilogy(f_b, p_b, label=f'before: {control} off')
     ax.semilogy(f_b, p_a, label=f'after: {control} on')
-    ax.axvspan(*CAVITY_BAND_HZ, color='0.9', label='cavity band')
+    ax.axvspan(*band, color='0.85', label=f'cavity band {band[0]:g}-{band[1]:g} Hz')
     ax.set_xlim(0, min(600.0, rate_hz / 2))
     ax.set_xlabel('frequency [Hz]')
     ax.set_ylabel('PSD of F_z [N^2/Hz]')
     ax.set_title(f'Spindle F_z, ISO 8608 class {iso_class} at {speed_kmh:g} km/h: '
-                 f'{after - before:+.1f} dB in {CAVITY_BAND_HZ[0]:g}-{CAVITY_BAND_HZ[1]:g} Hz')
+                 f'{after - before:+.1f} dB at the cavity peak')
     ax.grid(True, which='both', alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -296,11 +360,14 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
         'road': {'iso8608_class': iso_class, 'speed_kmh': speed_kmh, 'rate_hz': rate_hz,
                  'duration_s': duration_s, 'samples': int(n),
                  'high_pass_hz': HUB_FOLLOWS_BELOW_HZ},
-        'cavity_band_hz': list(CAVITY_BAND_HZ),
+        'cavity_peak_hz': f_cav, 'cavity_band_hz': list(band),
+        'fz_wide_band_hz': list(CAVITY_SEARCH_HZ),
+        'fz_wide_band_change_db': wide[1] - wide[0],
         'fz_band_level_before_db': before, 'fz_band_level_after_db': after,
         'fz_band_change_db': after - before,
         'transmissibility_band_change_db': trans_change,
         'node_startup_s': startup_s, 'stream_wall_s': stream_s,
+        'switch_wait_s': switch_wait_s,
         'files': {'spectrum_png': png, 'spectrum_csv': csv_path, 'wrench_csv': wrench_path,
                   'node_log': log_path},
     }
@@ -327,10 +394,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f'node up in {s["node_startup_s"]:.1f} s; streamed {s["road"]["samples"]} road '
           f'samples at {s["road"]["rate_hz"]:g} Hz in {s["stream_wall_s"]:.1f} s; '
           f'{s["control"]} switched on at t = {s["switched_at_s"]:.2f} s')
-    print(f'F_z level in {CAVITY_BAND_HZ[0]:g}-{CAVITY_BAND_HZ[1]:g} Hz: '
+    lo, hi = s['cavity_band_hz']
+    print(f'F_z level in the cavity band {lo:g}-{hi:g} Hz (peak {s["cavity_peak_hz"]:g} Hz): '
           f'{s["fz_band_level_before_db"]:.1f} dB -> {s["fz_band_level_after_db"]:.1f} dB '
           f're 1 N^2 ({s["fz_band_change_db"]:+.1f} dB; transmissibility '
-          f'{s["transmissibility_band_change_db"]:+.1f} dB)')
+          f'{s["transmissibility_band_change_db"]:+.1f} dB; '
+          f'{CAVITY_SEARCH_HZ[0]:g}-{CAVITY_SEARCH_HZ[1]:g} Hz: '
+          f'{s["fz_wide_band_change_db"]:+.1f} dB)')
     for key, path in s['files'].items():
         print(f'{key}: {path}')
     return 0
