@@ -500,7 +500,7 @@ def test_frequency_term_matters_and_constant_part_is_close():
     print(f'\nconstant (tuning-frequency) resistance vs exact: max {change.max():.3f} dB '
           'in 190-250 Hz')
     assert change.max() > 1e-3          # the term is really there
-    assert change.max() < 1.5           # R differs by < 10 % within +-15 % of f_t
+    assert change.max() < 1.5           # R off by <= 11 % in 190-250 Hz (sqrt(190 / 233))
 
 
 # --------------------------------------------------------------------------------------
