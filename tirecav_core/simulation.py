@@ -159,14 +159,20 @@ class Simulator:
         ``deformed`` (inputs road height and hub displacement [m]) or ``free`` (point
         force [N] and hub displacement [m]; no contact rule).
 
+    background : bool
+        Build the variants other than the initial one in a background thread (default)
+        instead of in the constructor.
+
     Notes
     -----
-    At construction every combination of ``cavity.enabled`` x
-    ``controls.secondary_cavities.enabled`` x ``controls.acoustic_damping.enabled`` is
-    built for the configured acoustic loss factor; variants that depend on the wheel
-    angle (tubes in a coupled cavity) are built on a grid of ``n = ceil(360 /
-    reduction.angle_step_deg)`` equally spaced angles and the nearest grid angle is
-    used (error bound in ``docs/time-domain.md``).
+    Every combination of ``cavity.enabled`` x ``controls.secondary_cavities.enabled`` x
+    ``controls.acoustic_damping.enabled`` is prepared for the configured acoustic loss
+    factor: the initial one in the constructor, the others at start-up in the
+    background (a step or switch that needs one not built yet builds it itself, so
+    results never depend on timing). Variants that depend on the wheel angle (tubes in
+    a coupled cavity) are built on a grid of ``n = ceil(360 /
+    reduction.angle_step_deg)`` equally spaced angles and the nearest grid angle is used
+    (error bound in ``docs/time-domain.md``).
 
     """
 
@@ -655,14 +661,6 @@ def _digest(system) -> bytes:
     h.update('\n'.join(system.state_labels + system.input_names
                        + system.output_names).encode())
     return h.digest()
-
-
-def _same_assembly(a, b) -> bool:
-    """Return whether two AssembledSystems have identical matrices and labels."""
-    if a.state_labels != b.state_labels:
-        return False
-    return all(np.array_equal(getattr(a, k), getattr(b, k))
-               for k in ('M', 'C', 'K', 'K_loss', 'B', 'B_acc', 'Cx', 'D'))
 
 
 def map_state(old: ModalStateSpace, new: ModalStateSpace, q: NDArray, u: NDArray,
