@@ -11,6 +11,10 @@ OUT ?= out
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_HOME := $(CURDIR)/.ros
 export MPLBACKEND := Agg
+# One BLAS thread per process: the suite and the DDS tests run several processes on two
+# cores, where threaded OpenBLAS eigen-decompositions ran 4-8x slower from contention.
+export OMP_NUM_THREADS := 1
+export OPENBLAS_NUM_THREADS := 1
 export PYTHONDONTWRITEBYTECODE := 1
 
 # Second guard for the DDS tests: a private network namespace with only loopback, where

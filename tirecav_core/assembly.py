@@ -150,17 +150,22 @@ class AssembledSystem:
             if np.any(Bacc):
                 out -= ((omega ** 2)[:, None] * (den @ Racc)).reshape(shape)
             return out + D[None]
+        # All frequency terms together: Z = Z0 + P G(w) Q with P = [P_1 ...],
+        # Q = [Q_1; ...], G = diag(g_i I); Woodbury in the form that never inverts G.
+        P_all = np.hstack([P for P, _, _ in self.extra])
+        Q_all = np.vstack([Q for _, Q, _ in self.extra])
+        ranks = [P.shape[1] for P, _, _ in self.extra]
+        WP = W @ P_all
         out = np.empty((freq_hz.size, len(i_out), len(i_in)), dtype=complex)
-        WP = [W @ P for P, _, _ in self.extra]
+        eye = np.eye(P_all.shape[1])
         for k, w in enumerate(omega):
             x = V_top @ (den[k][:, None] * (WB - w * w * WBacc))
-            for (P, Q, g), wp in zip(self.extra, WP):
-                gw = g(w)
-                if gw == 0:
-                    continue
-                HP = V_top @ (den[k][:, None] * wp)
-                small = np.eye(P.shape[1]) / gw + Q @ HP
-                x = x - HP @ np.linalg.solve(small, Q @ x)
+            g = np.concatenate([np.full(r, complex(gf(w))) for r, (_, _, gf)
+                                in zip(ranks, self.extra)])
+            if np.any(g != 0):
+                HP = V_top @ (den[k][:, None] * WP)
+                GQ = g[:, None] * Q_all
+                x = x - HP @ np.linalg.solve(eye + GQ @ HP, GQ @ x)
             out[k] = Cx @ x + D
         return out
 
@@ -202,18 +207,27 @@ class AssembledSystem:
         if cached is not None:
             return cached
         n = self.n_states
-        Minv = np.linalg.inv(self.M)
-        Kc = self.K + 1j * self.K_loss
-        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kc, -Minv @ self.C]])
+        # Balance the coordinates to unit mass diagonal (x = S y): structural, acoustic
+        # and tube states differ by orders of magnitude, which would otherwise show in
+        # the conditioning of the eigenvectors.
+        m = np.abs(np.diag(self.M))
+        scale = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
+        Ms = scale[:, None] * self.M * scale[None, :]
+        Kc = scale[:, None] * (self.K + 1j * self.K_loss) * scale[None, :]
+        Cs = scale[:, None] * self.C * scale[None, :]
+        Minv = np.linalg.inv(Ms)
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kc, -Minv @ Cs]])
         lam, V = np.linalg.eig(A)
         Vinv = np.linalg.inv(V)
-        result = (lam, V[:n], Vinv[:, n:] @ Minv)
+        result = (lam, scale[:, None] * V[:n], (Vinv[:, n:] @ Minv) * scale[None, :])
         object.__setattr__(self, '_eig_cache', result)
         return result
 
     def response(self, freq_hz: NDArray, u: NDArray) -> NDArray:
         """
         State amplitudes for input amplitudes ``u`` at each frequency.
+
+        Dense solves of the full dynamic stiffness, frequency-dependent terms included.
 
         Returns
         -------
@@ -228,6 +242,8 @@ class AssembledSystem:
         for k, f in enumerate(freq_hz):
             w = 2.0 * np.pi * f
             Z = Kc + 1j * w * self.C - w * w * self.M
+            for P, Q, g in self.extra:
+                Z = Z + g(w) * (P @ Q)
             out[k] = np.linalg.solve(Z, (self.B - w * w * self.B_acc) @ u)
         return out
 
