@@ -270,3 +270,18 @@ def test_run_rejects_bad_arrays(fresh):
         fresh.run(np.arange(5) / FS, np.zeros(4))
     with pytest.raises(InputError, match='hub'):
         fresh.run(np.arange(5) / FS, np.zeros(5), hub=np.zeros((5, 2)))
+
+
+def test_free_case_has_no_contact_rule(config):
+    """
+    The free tire takes a point force [N]; no loss-of-contact rule applies.
+
+    A constant force from the first sample gives the static gain times the force, with
+    no transient (exact fixed point, 1e-9).
+    """
+    sim = Simulator(config, case='free', background=False)
+    t = np.arange(300) / FS
+    res = sim.run(t, np.full(300, -100.0))
+    assert np.all(res.status == 0)
+    static = sim.variant.modal.dc_gain() @ np.array([-100.0, 0.0])
+    assert np.max(np.abs(res.wrench - static)) < 1e-9 * np.abs(static).max()
