@@ -80,7 +80,7 @@ def _stop(proc: subprocess.Popen) -> None:
             proc.wait()
 
 
-def run(duration_s: float, rate_hz: float) -> dict:
+def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 600.0) -> dict:
     """Run the benchmark; return the figures."""
     import rclpy
     from rclpy.context import Context
@@ -101,6 +101,16 @@ def run(duration_s: float, rate_hz: float) -> dict:
     node = rclpy.create_node('bench_driver', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
+    import threading
+
+    from rclpy.executors import ExternalShutdownException
+
+    def spin() -> None:
+        try:
+            ex.spin()
+        except ExternalShutdownException:
+            pass
+    spinner = threading.Thread(target=spin, daemon=True, name='bench-spin')
     qos = stream_qos(1000)
     sent = {'node': {}, 'relay': {}}
     lat = {'node': {}, 'relay': {}}
@@ -125,11 +135,14 @@ def run(duration_s: float, rate_hz: float) -> dict:
                              PRELOAD_QOS)
     node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
 
+    spinner.start()
     start = time.perf_counter()
     procs = {
         'node': subprocess.Popen([sys.executable, '-m', 'tirecav_ros.spindle_loads_node',
                                   '--ros-args', '--params-file', CONFIG,
-                                  '-p', 'diagnostics_period_s:=0.5'], env=env, cwd=REPO),
+                                  '-p', 'diagnostics_period_s:=0.5',
+                                  *[a for p in params for a in ('-p', p)]],
+                                 env=env, cwd=REPO),
         'relay': subprocess.Popen([sys.executable, os.path.abspath(__file__), '--relay'],
                                   env=env, cwd=REPO),
     }
@@ -141,30 +154,46 @@ def run(duration_s: float, rate_hz: float) -> dict:
                    and node.count_publishers('spindle_wrench')):
             if time.monotonic() > deadline:
                 raise RuntimeError('node or relay did not come up within 60 s')
-            ex.spin_once(timeout_sec=0.01)
+            time.sleep(0.001)
         startup_preload = first['preload'] - start
-        # One probe sample: start-up to the first answered sample.
-        probe_ns = time.time_ns()
+        period = 1.0 / rate_hz
+        t0 = time.time_ns()
+        # One probe sample just before the stream: start-up to the first answered sample.
+        probe_ns = t0 - int(round(period * 1e9))
         sent['node'][probe_ns] = time.perf_counter()
         pubs['node'].publish(conversions.road_msg(probe_ns, 0.0))
         while probe_ns not in lat['node']:
-            ex.spin_once(timeout_sec=0.01)
+            time.sleep(0.001)
         startup_answer = time.perf_counter() - start
+        settle = time.perf_counter()
+        if settle_timeout > 0:
+            # The simulator assembles the other control variants in the background after
+            # start-up; measure the steady state after it finished.
+            def building() -> bool:
+                for d in reversed(diags):
+                    for st in d.status:
+                        if st.name.endswith('/spindle_loads'):
+                            return conversions.values_of(st.values).get(
+                                'variants_building') != 'false'
+                return True
+            deadline = time.monotonic() + settle_timeout
+            while building() and time.monotonic() < deadline:
+                time.sleep(0.1)
+        settle_s = time.perf_counter() - settle
         lat['node'].clear()
         sent['node'].clear()
-        t0 = time.time_ns() + 1_000_000_000
-        period = 1.0 / rate_hz
         n = int(round(duration_s * rate_hz))
         rng = np.random.default_rng(0)
         z = 1e-3 * rng.standard_normal(n)          # 1 mm rms road [m]
+        rcpu0 = cpu_seconds(procs['relay'].pid)
         cpu0, wall0 = cpu_seconds(procs['node'].pid), time.perf_counter()
         for i in range(n):
             due = wall0 + i * period
-            while True:
-                left = due - time.perf_counter()
-                if left <= 0:
-                    break
-                ex.spin_once(timeout_sec=min(left, 0.0002) if left > 0.0003 else 0.0)
+            left = due - time.perf_counter()
+            if left > 0.0002:
+                time.sleep(left - 0.0001)
+            while time.perf_counter() < due:
+                pass
             stamp = t0 + int(round(i * period * 1e9))
             msg = conversions.road_msg(stamp, z[i])
             order = ('node', 'relay') if i % 2 == 0 else ('relay', 'node')
@@ -172,16 +201,16 @@ def run(duration_s: float, rate_hz: float) -> dict:
                 sent[name][stamp] = time.perf_counter()
                 pubs[name].publish(msg)
         cpu1, wall1 = cpu_seconds(procs['node'].pid), time.perf_counter()
+        rcpu1 = cpu_seconds(procs['relay'].pid)
         end = time.monotonic() + 10.0
         while (len(lat['node']) < n or len(lat['relay']) < n) and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.01)
-        end = time.monotonic() + 2.0
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
+            time.sleep(0.01)
+        time.sleep(2.0)                      # the last diagnostics (period 0.5 s)
     finally:
         for p in procs.values():
             _stop(p)
         ex.shutdown(timeout_sec=1.0)
+        spinner.join(timeout=5.0)
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
 
@@ -202,11 +231,13 @@ def run(duration_s: float, rate_hz: float) -> dict:
         'relay_p50_ms': ms(lat['relay'].values(), 50),
         'relay_p99_ms': ms(lat['relay'].values(), 99),
         'cpu_percent': 100.0 * (cpu1 - cpu0) / (wall1 - wall0),
+        'relay_cpu_percent': 100.0 * (rcpu1 - rcpu0) / (wall1 - wall0),
         'stream_wall_s': wall1 - wall0,
         'drops': drops_node, 'relay_drops': n - len(lat['relay']),
         'suspected_drops': None if suspected is None else int(suspected),
         'startup_first_publish_s': startup_preload,
         'startup_first_answer_s': startup_answer,
+        'background_assembly_wait_s': settle_s, 'node_params': list(params),
     }
     out['added_p50_ms'] = out['node_p50_ms'] - out['relay_p50_ms']
     out['added_p99_ms'] = out['node_p99_ms'] - out['relay_p99_ms']
@@ -219,11 +250,15 @@ def main() -> int:
     parser.add_argument('--duration', type=float, default=60.0, help='stream length [s]')
     parser.add_argument('--rate', type=float, default=1000.0, help='input rate [Hz]')
     parser.add_argument('--json', help='also write the figures to this file')
+    parser.add_argument('--settle-timeout', type=float, default=600.0,
+                        help='longest wait for the background variant assembly [s] (0: none)')
+    parser.add_argument('-p', '--param', dest='params', action='append', default=[],
+                        metavar='NAME:=VALUE', help='node parameter override (repeatable)')
     parser.add_argument('--relay', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.relay:
         return relay_main()
-    r = run(args.duration, args.rate)
+    r = run(args.duration, args.rate, args.params, args.settle_timeout)
     ok = {
         'added_p50_ms': r['added_p50_ms'] < TARGETS['added_p50_ms'],
         'cpu_percent': r['cpu_percent'] < TARGETS['cpu_percent'],
@@ -232,13 +267,16 @@ def main() -> int:
     }
     print(f'bench_node: {r["samples"]} samples at {r["rate_hz"]:g} Hz '
           f'({r["stream_wall_s"]:.1f} s wall), {r["machine"]}, {r["date_utc"]} UTC')
+    print(f'  node parameters {r["node_params"] or "default"}; waited '
+          f'{r["background_assembly_wait_s"]:.1f} s for the background variant assembly')
     print(f'  latency node  p50 {r["node_p50_ms"]:.3f} ms  p99 {r["node_p99_ms"]:.3f} ms')
     print(f'  latency relay p50 {r["relay_p50_ms"]:.3f} ms  p99 {r["relay_p99_ms"]:.3f} ms')
     print(f'  added latency p50 {r["added_p50_ms"]:.3f} ms (target < '
           f'{TARGETS["added_p50_ms"]} ms: {"met" if ok["added_p50_ms"] else "MISSED"}), '
           f'p99 {r["added_p99_ms"]:.3f} ms')
     print(f'  node CPU {r["cpu_percent"]:.1f} % of a core (target < {TARGETS["cpu_percent"]:g} '
-          f'%: {"met" if ok["cpu_percent"] else "MISSED"})')
+          f'%: {"met" if ok["cpu_percent"] else "MISSED"}); relay '
+          f'{r["relay_cpu_percent"]:.1f} %')
     print(f'  drops {r["drops"]} (relay {r["relay_drops"]}), suspected by the node '
           f'{r["suspected_drops"]} (target 0: {"met" if ok["drops"] else "MISSED"})')
     print(f'  start-up to first publish {r["startup_first_publish_s"]:.2f} s (target < '

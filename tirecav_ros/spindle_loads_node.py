@@ -645,6 +645,7 @@ class SpindleLoadsNode(Node):
         items += list(self.side_counts.items())
         items += [(f'active.{k}', v) for k, v in self.controls.items()]
         items.append(('controls_pending', self._controls_pending))
+        items.append(('variants_building', not self._sim.wait_ready(0.0)))
         items += [(f'preload.{k}', float(v))
                   for k, v in zip(('fx', 'fy', 'fz', 'mx', 'my', 'mz'), self._preload)]
         items.append(('model_build_s', self.build_time_s))
