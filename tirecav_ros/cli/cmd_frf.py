@@ -7,8 +7,8 @@ import numpy as np
 from tirecav_core.assembly import WRENCH
 from tirecav_core.errors import ParameterError
 from tirecav_core.model import build_model
-from tirecav_ros.cli.common import (add_config_args, complex_pairs, load_config, pyplot,
-                                    write_csv, write_json)
+from tirecav_ros.cli.common import (add_config_args, complex_pairs, frequency_grid,
+                                    load_config, pyplot, write_csv, write_json)
 
 UNITS = {'force': 'N', 'road': 'm', 'hub': 'm'}
 
@@ -29,19 +29,6 @@ def register(subparsers) -> None:
     out.add_argument('--csv', metavar='FILE', help='write magnitude/phase/re/im columns')
     p.add_argument('--plot', metavar='FILE', help='PNG of |F| and |M|')
     p.set_defaults(func=run)
-
-
-def frequency_grid(fmin: float, fmax: float, df: float) -> np.ndarray:
-    """Return the frequency grid [Hz], validated."""
-    for name, value in (('--fmin', fmin), ('--fmax', fmax), ('--df', df)):
-        if not np.isfinite(value) or value <= 0:
-            raise ParameterError(name, f'expected a positive frequency [Hz], got {value}')
-    if fmax <= fmin:
-        raise ParameterError('--fmax', f'must exceed --fmin ({fmin}), got {fmax}')
-    n = int(np.floor((fmax - fmin) / df + 1e-9)) + 1
-    if n > 200000:
-        raise ParameterError('--df', f'{n} frequencies requested; at most 200000')
-    return fmin + df * np.arange(n)
 
 
 def compute(config, case: str, input_name, no_cavity: bool, freq_hz: np.ndarray):

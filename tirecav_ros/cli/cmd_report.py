@@ -17,7 +17,7 @@ def register(subparsers) -> None:
     p.add_argument('--out', required=True, metavar='DIR', help='output directory')
     p.add_argument('--fmax', type=float, default=400.0, metavar='HZ')
     p.add_argument('--no-studies', action='store_true',
-                   help='skip the Chapter 4 design studies')
+                   help='skip the Chapter 4 design studies (free tire)')
     p.set_defaults(func=run)
 
 
@@ -92,16 +92,24 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _chapter_4(config, out) -> list:
-    """Run the Chapter 4 design studies into ``out/studies`` and summarise them."""
-    try:
-        from tirecav_core import studies
-    except ImportError:
-        return ['', '## Chapter 4', '', 'design studies not available']
+    """Run the Chapter 4 design studies (free tire) into ``out/studies``; summarise them."""
+    from tirecav_core import studies
     from tirecav_ros.cli import cmd_study
-    lines = ['', '## Chapter 4: cavity controls', '']
-    for name in ('length', 'radius', 'open-area', 'angle', 'damping'):
-        sub = os.path.join(out, 'studies', name)
-        result = studies.run_study(name, config)
-        cmd_study.write_outputs(result, sub)
-        lines.append(f'- `{name}`: ' + result.summary_line())
+    lines = ['', '## Chapter 4: cavity controls (free tire, `tirecav study`)', '',
+             '| study | setting | cavity peak [Hz] | reduction of the cavity peak [dB] | '
+             'split [Hz] |', '|---|---|---|---|---|']
+    sub = os.path.join(out, 'studies')
+    for name in studies.STUDIES:
+        result = studies.run_study(name, config, 'free')
+        _, summary = cmd_study.write_study(result, sub)
+        for s in summary['settings']:
+            split = s['split_hz']
+            text = f'{split[0]:.1f} / {split[1]:.1f}' if split else '-'
+            lines.append(f'| {name} | {s["label"]} | {s["peak_hz"]:.1f} | '
+                         f'{s["reduction_db"]:.2f} | {text} |')
+        if 'optimum' in summary:
+            o = summary['optimum']
+            lines.append(f'| {name} | optimum {o["value"]:.4f} m | | {o["reduction_db"]:.2f} |'
+                         f' c/(4 f_010) = {summary["quarter_wave_length_m"]:.4f} m |')
+    lines += ['', 'Figures, CSV and JSON per study: `studies/`.']
     return lines

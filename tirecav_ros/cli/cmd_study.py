@@ -16,7 +16,8 @@ import os
 import numpy as np
 
 from tirecav_core.errors import ParameterError
-from tirecav_ros.cli.common import add_config_args, load_config, pyplot, write_csv, write_json
+from tirecav_ros.cli.common import (add_config_args, frequency_grid, load_config, pyplot,
+                                    write_csv, write_json)
 
 #: Largest number of curves drawn in the PNG (the CSV holds every setting).
 MAX_PLOTTED = 9
@@ -39,19 +40,6 @@ def register(subparsers) -> None:
                    help='radius study: tune each tube to the baseline cavity peak')
     p.add_argument('--out', required=True, metavar='DIR', help='output directory')
     p.set_defaults(func=run)
-
-
-def frequency_grid(fmin: float, fmax: float, df: float) -> np.ndarray:
-    """Return the frequency grid fmin, fmin + df, ... <= fmax [Hz], validated."""
-    for name, value in (('--fmin', fmin), ('--fmax', fmax), ('--df', df)):
-        if not np.isfinite(value) or value <= 0:
-            raise ParameterError(name, f'expected a positive frequency [Hz], got {value}')
-    if fmax <= fmin:
-        raise ParameterError('--fmax', f'must exceed --fmin ({fmin}), got {fmax}')
-    n = int(np.floor((fmax - fmin) / df + 1e-9)) + 1
-    if n < 3 or n > 200000:
-        raise ParameterError('--df', f'{n} frequencies requested; expected 3 to 200000')
-    return fmin + df * np.arange(n)
 
 
 def parse_values(study: str, text):
@@ -117,21 +105,26 @@ def plot(path: str, result, summary: dict) -> None:
     plt.close(fig)
 
 
+def write_study(result, out_dir: str, tag: str = ''):
+    """Write ``<study><tag>_<case>.{json,csv,png}`` into out_dir; return (stem, summary)."""
+    summary = result.summary()
+    stem = os.path.join(out_dir, f'{result.name}{tag}_{result.case}')
+    write_json(summary, stem + '.json')
+    write_csv(stem + '.csv', _magnitude_columns(result))
+    plot(stem + '.png', result, summary)
+    return stem, summary
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the study and write the PNG, CSV and JSON."""
     from tirecav_core.studies import run_study
     config = load_config(args)
-    freq = frequency_grid(args.fmin, args.fmax, args.df)
+    freq = frequency_grid(args.fmin, args.fmax, args.df, minimum=3)
     values = parse_values(args.study, args.values)
     if args.tuned and args.study != 'radius':
         raise ParameterError('--tuned', 'applies to the radius study only')
     result = run_study(args.study, config, args.case, freq, values, tuned=args.tuned)
-    summary = result.summary()
-    tag = '-tuned' if args.tuned else ''
-    stem = os.path.join(args.out, f'{args.study}{tag}_{args.case}')
-    write_json(summary, stem + '.json')
-    write_csv(stem + '.csv', _magnitude_columns(result))
-    plot(stem + '.png', result, summary)
+    stem, summary = write_study(result, args.out, '-tuned' if args.tuned else '')
     b = summary['baseline']
     print(f'{args.study} study, {args.case} tire: f_010 = {summary["f010_hz"]:.2f} Hz, '
           f'baseline cavity peak |F_z| = {b["peak_fz"]:.4g} {summary["fz_unit"]} at '

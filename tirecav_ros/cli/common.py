@@ -8,7 +8,7 @@ from typing import Any, Dict, Sequence
 
 import numpy as np
 
-from tirecav_core.errors import InputError
+from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.parameters import ModelConfig
 
 
@@ -23,6 +23,20 @@ def add_config_args(parser: argparse.ArgumentParser) -> None:
 def load_config(args: argparse.Namespace) -> ModelConfig:
     """Build the validated configuration from ``--config`` and ``-p`` arguments."""
     return ModelConfig.from_yaml(args.config, args.params)
+
+
+def frequency_grid(fmin: float, fmax: float, df: float, minimum: int = 1) -> np.ndarray:
+    """Return the frequency grid fmin, fmin + df, ... <= fmax [Hz], validated."""
+    for name, value in (('--fmin', fmin), ('--fmax', fmax), ('--df', df)):
+        if not np.isfinite(value) or value <= 0:
+            raise ParameterError(name, f'expected a positive frequency [Hz], got {value}')
+    if fmax <= fmin:
+        raise ParameterError('--fmax', f'must exceed --fmin ({fmin}), got {fmax}')
+    n = int(np.floor((fmax - fmin) / df + 1e-9)) + 1
+    if n < minimum or n > 200000:
+        raise ParameterError('--df', f'{n} frequencies requested; expected {minimum} to '
+                             '200000')
+    return fmin + df * np.arange(n)
 
 
 def ensure_parent(path: str) -> None:
