@@ -56,4 +56,4 @@ spindle_loads:
     diagnostics_period_s: 1.0  # Period of /diagnostics [s]
     reduction:
       fmax_hz: 1000.0  # Keep state-space modes below this frequency (plus the static correction) [Hz]
-      angle_step_deg: 5.0  # Wheel-angle grid of the precomputed rotating-tube models [deg]
+      angle_step_deg: 15.0  # Wheel-angle grid of the precomputed rotating-tube models [deg]

@@ -27,6 +27,7 @@ n_out the wall normal out of the air, moments about the spindle point.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 from typing import Optional
 
 import numpy as np
@@ -162,6 +163,21 @@ class CavityBlock:
     uniform_input: NDArray = None
 
 
+@functools.lru_cache(maxsize=8)
+def _coupling_terms(structure: Structure, gas, fmax_hz: float, max_circ_order: int):
+    """
+    Return (modes, S on the static basis, S on the dynamic coordinates, static outputs).
+
+    Cached per structure object (itself cached by ``model._structure``) and gas: the
+    variants of a simulator share them. The arrays are treated as read-only.
+    """
+    modes = cavity_modes(structure.tire, gas, fmax_hz, max_circ_order)
+    S_basis = coupling_matrix(structure.basis, modes)            # (N_basis, n_cav)
+    S_dyn = structure.dynamic_load(S_basis)                      # (n_dyn, n_cav)
+    R = structure.residual_output(S_basis)                       # (6, n_cav)
+    return modes, S_basis, S_dyn, R
+
+
 def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case: str,
                unit_field: Optional[NDArray] = None) -> CavityModes:
     """
@@ -187,14 +203,11 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
 
     """
     gas = config.cavity
-    modes = cavity_modes(config.tire, gas, config.model.cavity_fmax_hz,
-                         config.model.cavity_max_circ_order)
+    modes, S_basis, S_dyn, R = _coupling_terms(structure, gas, config.model.cavity_fmax_hz,
+                                               config.model.cavity_max_circ_order)
     rc2 = gas.density * gas.speed_of_sound ** 2
     drive = builder.input_names[0]
-    S_basis = coupling_matrix(structure.basis, modes)            # (N_basis, n_cav)
-    S_dyn = structure.dynamic_load(S_basis)                      # (n_dyn, n_cav)
     static = modes.is_static
-    R = structure.residual_output(S_basis)                       # (6, n_cav)
 
     # Gas spring of the (0,0,0) mode: stiffness on the shell, plus the patch-driven part.
     uniform_input = np.zeros(len(builder.input_names))

@@ -19,6 +19,7 @@ controls (``secondary.py``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 from typing import Optional
 
 import numpy as np
@@ -106,11 +107,8 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
                              f'{wheel_angle_rad!r}')
     tire = config.tire
     contact = None
-    patch = None
-    if case == 'deformed':
-        from tirecav_core.contact import contact_patch
-        patch = contact_patch(tire, config.contact, config.model.contact_points)
-    structure = Structure(tire, config.model, patch)
+    structure, contact = _structure(tire, config.model,
+                                    config.contact if case == 'deformed' else None)
     drive = 'force' if case == 'free' else 'road'
     builder = Builder(input_names=(drive, 'hub'))
 
@@ -131,8 +129,6 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         builder.add_feedthrough(np.column_stack([d_col, np.zeros(6)]))
         preload = np.zeros(6)
     else:
-        from tirecav_core.contact import StaticContact
-        contact = StaticContact.solve(structure, config.contact)
         s_c = contact.unit_field                 # static-basis field per unit eps [m]
         # eps = road - hub: the constraint field moves with eps; its inertia loads the
         # held shell, its bead reaction is static feed-through.
@@ -165,6 +161,23 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     return TireModel(config=config, case=case, wheel_angle_rad=float(wheel_angle_rad),
                      system=system, structure=structure, cavity=cavity, contact=contact,
                      preload=preload)
+
+
+@functools.lru_cache(maxsize=8)
+def _structure(tire, model, contact):
+    """
+    Return (Structure, StaticContact or None), cached by the parameters they depend on.
+
+    The structural block and the static contact depend only on the tire, the truncation
+    and the contact depth, not on the gas or the controls: every control variant and
+    every wheel angle of a simulator shares them. Both are treated as read-only.
+    """
+    if contact is None:
+        return Structure(tire, model), None
+    from tirecav_core.contact import contact_patch, StaticContact
+    patch = contact_patch(tire, contact, model.contact_points)
+    structure = Structure(tire, model, patch)
+    return structure, StaticContact.solve(structure, contact)
 
 
 def _add_residual_modes(builder: Builder, structure: Structure, acc_loads: dict,

@@ -250,7 +250,7 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
     _p('reduction.fmax_hz', 'float', 1000.0, 'Hz',
        'Keep state-space modes below this frequency (plus the static correction)',
        high=20000.0, **_POS),
-    _p('reduction.angle_step_deg', 'float', 5.0, 'deg',
+    _p('reduction.angle_step_deg', 'float', 15.0, 'deg',
        'Wheel-angle grid of the precomputed rotating-tube models', high=90.0, **_POS),
 ]})
 
