@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from tirecav_core import coupling, model as model_module
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
 from tirecav_core.shell import dm_matrix, shell_modes
@@ -46,6 +47,11 @@ def main() -> None:
           f'{t_modes * 1e3:.1f} ms; per-(m,n) loop {t_loop * 1e3:.1f} ms '
           f'(x{t_loop / t_modes:.1f})')
     for case in ('free', 'deformed'):
+        def cold():
+            model_module._structure.cache_clear()
+            coupling._coupling_terms.cache_clear()
+            return build_model(cfg, case)
+        t_cold, _ = best(cold, repeat=3)
         t_build, model = best(lambda: build_model(cfg, case), repeat=3)
         system = model.system
 
@@ -58,7 +64,8 @@ def main() -> None:
         t_direct, H_direct = best(lambda: system.frf(sub, method='direct'), repeat=1)
         per_point_direct = t_direct / sub.size
         err = np.max(np.abs(H[::40] - H_direct)) / np.max(np.abs(H_direct))
-        print(f'{case}: assembly {t_build:.3f} s ({system.n_states} states); '
+        print(f'{case}: assembly {t_cold:.3f} s cold, {t_build:.3f} s with the shared '
+              f'structure ({system.n_states} states); '
               f'4000-point FRF {t_frf:.3f} s incl. eigen-decomposition; dense solves '
               f'{per_point_direct * 4000:.2f} s for 4000 points (x{per_point_direct * 4000 / t_frf:.1f}); '
               f'max rel. difference {err:.1e}')
