@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import hashlib
 import math
+import os
 import threading
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
@@ -293,7 +294,13 @@ class Simulator:
             self._worker.start()
 
     def _work(self) -> None:
-        """Build queued grid variants (background thread)."""
+        """Build queued grid variants (background thread, lowest CPU priority)."""
+        try:
+            # Linux schedules threads separately: the eigen-decompositions here must not
+            # compete with the thread that steps the model in real time.
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+        except (AttributeError, OSError):
+            pass
         while True:
             with self._lock:
                 if not self._queue:
