@@ -107,7 +107,8 @@ class NodeProcess:
 
     def log(self) -> str:
         """Return what the process wrote so far."""
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         with open(self.log_path, encoding='utf-8', errors='replace') as f:
             return f.read()
 
@@ -125,6 +126,9 @@ class NodeProcess:
                 self.proc.kill()
                 self.proc.wait(timeout=10.0)
         self._log.close()
+        # Shown by pytest when the test fails (captured output).
+        print(f'--- {self.argv[0]} exited {self.proc.returncode}; log tail:\n'
+              f'{self.log()[-3000:]}')
         return self.proc.returncode
 
 
@@ -199,6 +203,8 @@ class Wheel:
 
         At most ``window`` samples are in flight (sent but not yet answered), below the
         QoS depth of 1000, so a reliable KEEP_LAST history never overwrites a sample.
+        A wait fails only when no answer arrives for ``timeout`` seconds (a loaded machine
+        slows the node down; a lost sample stops the answers).
 
         Parameters
         ----------
@@ -207,7 +213,7 @@ class Wheel:
         window : int
             Largest number of unanswered samples.
         timeout : float
-            Longest wait for progress [s].
+            Longest wait without a new answer [s].
         pauses : dict of int to callable, optional
             ``pauses[i]()`` is called before sample ``i`` is sent, once every earlier
             sample has been answered (e.g. a parameter change at a known sample).
@@ -216,19 +222,32 @@ class Wheel:
         from tirecav_ros.conversions import road_msg
         base = len(self.wrenches)
         pauses = pauses or {}
+
+        def answered() -> int:
+            return len(self.wrenches) - base
         for i, (stamp, z) in enumerate(zip(stamps_ns, heights)):
             if i in pauses:
-                self.ros.spin_until(lambda: len(self.wrenches) - base >= i, timeout,
-                                    f'outputs before sample {i}')
+                self._wait_answers(base, i, timeout, f'outputs before sample {i}')
                 pauses[i]()
-            if i - (len(self.wrenches) - base) >= window:
-                self.ros.spin_until(lambda: i - (len(self.wrenches) - base) < window // 2,
-                                    timeout, f'outputs of {self.road_topic} (sample {i})')
+            if i - answered() >= window:
+                self._wait_answers(base, i - window // 2, timeout,
+                                   f'outputs of {self.road_topic} (sample {i})')
             self.road_pub.publish(road_msg(int(stamp), float(z)))
         n = len(stamps_ns)
-        self.ros.spin_until(lambda: len(self.wrenches) - base >= n, timeout,
-                            f'all {n} outputs of {self.road_topic}')
+        self._wait_answers(base, n, timeout, f'all {n} outputs of {self.road_topic}')
         return self.wrenches[base:]
+
+    def _wait_answers(self, base: int, count: int, timeout: float, what: str) -> None:
+        """Wait for ``count`` answers after ``base``; fail after ``timeout`` s without one."""
+        last, deadline = -1, 0.0
+        while len(self.wrenches) - base < count:
+            now = time.monotonic()
+            if len(self.wrenches) != last:
+                last, deadline = len(self.wrenches), now + timeout
+            elif now > deadline:
+                raise AssertionError(f'no progress for {timeout:g} s waiting for {what} '
+                                     f'({last - base} of {count} answered)')
+            time.sleep(self.ros.POLL_S)
 
     def _call(self, client, request, timeout: float = TIMEOUT_S):
         future = client.call_async(request)
