@@ -141,6 +141,6 @@ def test_installed_executable_runs_like_ros2_run(install, ros, monkeypatch, tmp_
         [sys.executable, '-c', 'import tirecav_ros; print(tirecav_ros.__file__)'],
         env=env, capture_output=True, text=True, timeout=60, cwd=str(tmp_path))
     assert probe.stdout.strip().startswith(site), probe.stdout + probe.stderr
-    assert os.path.samefile(os.path.dirname(params), str(install / PACKAGE / 'share' / PACKAGE
-                                                       / 'config'))
+    installed_config = install / PACKAGE / 'share' / PACKAGE / 'config'
+    assert os.path.samefile(os.path.dirname(params), str(installed_config))
     assert not os.path.samefile(params, CONFIG)
