@@ -59,12 +59,13 @@ def test_player_publishes_every_message_and_clock(ros, start_process, tmp_path):
              'joint_states': JointState}
     got = {t: [] for t in types}
     clocks = []
+    ns = f'/play{os.getpid()}'          # away from other nodes that may share the domain
     for topic, cls in types.items():
-        ros.probe.create_subscription(cls, topic, got[topic].append, _qos())
+        ros.probe.create_subscription(cls, f'{ns}/{topic}', got[topic].append, _qos())
     ros.probe.create_subscription(Clock, '/clock', clocks.append, _qos())
     player = start_process([_tirecav(), 'play', str(path), '--clock', '100',
-                            '--rate', '2', '--wait-subscribers', str(TIMEOUT_S)],
-                           name='player')
+                            '--rate', '2', '--namespace', ns,
+                            '--wait-subscribers', str(TIMEOUT_S)], name='player')
     _wait(ros, lambda: all(len(v) >= n for v in got.values()), 'all messages', player)
     assert player.wait(TIMEOUT_S) == 0
     ros.spin_for(0.2)
@@ -106,14 +107,17 @@ def test_node_driven_replay_equals_offline_replay(ros, start_process, tmp_path):
     offline = tmp_path / 'offline'
     assert main(['replay', str(road), '--out', str(offline), '--config', config]) == 0
     stamps, wrench, _ = bags.read_wrenches(str(offline))
+    # A namespace of its own keeps other nodes that may share the domain out of the way.
+    ns = f'/replay{os.getpid()}'
     received = []
-    ros.probe.create_subscription(WrenchStamped, 'spindle_wrench', received.append, _qos())
-    start_process([exe, '--ros-args', '--params-file', config, '-p', 'use_sim_time:=true'],
-                  name='node')
-    _wait(ros, lambda: ros.probe.count_publishers('spindle_wrench') >= 1,
+    ros.probe.create_subscription(WrenchStamped, f'{ns}/spindle_wrench', received.append,
+                                  _qos())
+    start_process([exe, '--ros-args', '-r', f'__ns:={ns}', '--params-file', config,
+                   '-p', 'use_sim_time:=true'], name='node')
+    _wait(ros, lambda: ros.probe.count_publishers(f'{ns}/spindle_wrench') >= 1,
           'the spindle_wrench publisher of the node')
     ros.spin_for(0.2)
-    player = start_process([_tirecav(), 'play', str(road), '--clock',
+    player = start_process([_tirecav(), 'play', str(road), '--clock', '--namespace', ns,
                             '--wait-subscribers', str(TIMEOUT_S)], name='player')
     _wait(ros, lambda: len(received) >= stamps.size, 'one wrench per road sample', player)
     ros.spin_for(0.3)

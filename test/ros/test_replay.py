@@ -30,7 +30,8 @@ def write_small_config(path):
         tree.setdefault(group, {})[key] = value
     import yaml
     with open(path, 'w', encoding='utf-8') as f:
-        yaml.safe_dump({'spindle_loads': {'ros__parameters': tree}}, f)
+        # The wildcard section also matches the node in a namespace.
+        yaml.safe_dump({'/**/spindle_loads': {'ros__parameters': tree}}, f)
     return str(path)
 
 

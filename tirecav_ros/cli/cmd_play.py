@@ -9,7 +9,8 @@ RELIABLE, KEEP_LAST 1000, VOLATILE. ``--clock [HZ]`` publishes the bag time on
 ``ros2 bag play --clock``) and always just before the first message and the last, so a
 node with ``use_sim_time`` sees the same time source. When rclpy cannot keep up with the
 bag's message rate, playback falls behind; it never drops a message.
-``--wait-subscribers S`` waits up to S seconds for a subscriber on every data topic before
+``--namespace NS`` moves the bag's relative topic names under NS (``/clock`` stays
+global). ``--wait-subscribers S`` waits up to S seconds for a subscriber on every data topic before
 it starts. At the end the player waits until every subscriber has acknowledged every
 message (RELIABLE) before it exits.
 """
@@ -35,6 +36,9 @@ def register(subparsers) -> None:
     parser.add_argument('--loop', action='store_true', help='play the bag again and again')
     parser.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
                         help='publish only these topics (default: all)')
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='publish relative topic names under this namespace '
+                             '(e.g. /fl for a node started with -r __ns:=/fl)')
     parser.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                         help='wait up to S seconds for a subscriber on every topic')
     parser.add_argument('--ack-timeout', type=float, default=30.0, metavar='S',
@@ -112,7 +116,8 @@ def _play(args, topics, classes) -> int:
     rclpy.init(context=context)
     node = None
     try:
-        node = rclpy.create_node('tirecav_player', context=context)
+        node = rclpy.create_node('tirecav_player', context=context,
+                                 namespace=args.namespace or None)
         pubs = {t: node.create_publisher(classes[t], t, qos) for t in topics}
         clock_pub = node.create_publisher(Clock, '/clock', qos) if args.clock else None
         if args.wait_subscribers > 0.0:
