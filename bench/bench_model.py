@@ -67,7 +67,8 @@ def main() -> None:
         print(f'{case}: assembly {t_cold:.3f} s cold, {t_build:.3f} s with the shared '
               f'structure ({system.n_states} states); '
               f'4000-point FRF {t_frf:.3f} s incl. eigen-decomposition; dense solves '
-              f'{per_point_direct * 4000:.2f} s for 4000 points (x{per_point_direct * 4000 / t_frf:.1f}); '
+              f'{per_point_direct * 4000:.2f} s for 4000 points '
+              f'(x{per_point_direct * 4000 / t_frf:.1f}); '
               f'max rel. difference {err:.1e}')
 
 

@@ -54,9 +54,10 @@ def match_table_2_2(modes) -> List[dict]:
         for i in range(len(modes)):
             if (modes.m[i], modes.n[i], modes.family[i]) != (row['m'], row['n'], 0):
                 continue
-            if types[i] == row['type'] and (best is None or abs(
-                    modes.freq_hz[i] - row['freq_hz']) < abs(modes.freq_hz[best]
-                                                           - row['freq_hz'])):
+            if types[i] != row['type']:
+                continue
+            gap = abs(modes.freq_hz[i] - row['freq_hz'])
+            if best is None or gap < abs(modes.freq_hz[best] - row['freq_hz']):
                 best = i
         entry = dict(row)
         if best is None:

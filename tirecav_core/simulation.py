@@ -163,6 +163,10 @@ class Simulator:
     background : bool
         Build the variants other than the initial one in a background thread (default)
         instead of in the constructor.
+    switchable : bool
+        Prepare every control combination for run-time switches (default, the node).
+        False prepares only the configured one (with its wheel-angle grid): batch
+        replay, which never switches; :meth:`set_controls` then builds on demand.
 
     Notes
     -----
@@ -178,7 +182,7 @@ class Simulator:
     """
 
     def __init__(self, config: ModelConfig, case: str = 'deformed', *,
-                 background: bool = True) -> None:
+                 background: bool = True, switchable: bool = True) -> None:
         self._config = config
         self._case = case
         values = config.values
@@ -195,6 +199,7 @@ class Simulator:
         self._worker: Optional[threading.Thread] = None
         self.background_errors: List[Tuple[tuple, str]] = []
         self._background = background
+        self._switchable = switchable
         self._controls = {
             'cavity.enabled': config.cavity.enabled,
             'controls.secondary_cavities.enabled': config.secondary_cavities.enabled,
@@ -266,6 +271,8 @@ class Simulator:
                 if all_combinations:
                     combos.append((cavity, tubes, False, None))
         current = self._combo_key(self._controls)
+        if not self._switchable:
+            combos = [c for c in combos if c == current] or [current]
         combos.sort(key=lambda c: c != current)
         todo = []
         grids = []
@@ -360,9 +367,19 @@ class Simulator:
         """Return the nearest grid index of a wheel angle [rad]."""
         return int(round(angle_rad / self.angle_step_rad)) % self.n_angles
 
+    def _dependent(self, combo: tuple) -> bool:
+        """Return whether a combination depends on the wheel angle (tubes, coupled)."""
+        with self._lock:
+            known = self._angle_dependent.get(combo)
+        if known is None:
+            known = bool(combo[0] and combo[1] and self.n_angles > 1)
+            with self._lock:
+                self._angle_dependent[combo] = known
+        return known
+
     def _lookup(self, controls: Mapping[str, Any], angle_rad: float) -> Variant:
         combo = self._combo_key(controls)
-        if self._angle_dependent[combo]:
+        if self._dependent(combo):
             return self._variant_of(combo + (self._angle_index(angle_rad),))
         return self._variant_of(combo + (None,))
 
@@ -580,7 +597,7 @@ class Simulator:
         """Return the end (exclusive) of the regular run starting at sample ``n``."""
         N = t.size
         combo = self._combo_key(self._controls)
-        dependent = self._angle_dependent[combo]
+        dependent = self._dependent(combo)
         stop = N
         bad = np.flatnonzero(~finite[n:])
         if bad.size:

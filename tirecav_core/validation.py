@@ -1,6 +1,8 @@
 """
-Reproduce the seed's Chapter 2-3 results and set every quantitative claim beside the
-computed value (used by ``tirecav report``; pure numpy).
+The seed's Chapter 2-3 results, recomputed.
+
+Every quantitative claim of the seed is set beside the computed value (used by
+``tirecav report``; pure numpy).
 """
 
 from __future__ import annotations

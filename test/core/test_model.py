@@ -165,7 +165,6 @@ def test_free_cavity_peak_present_only_coupled(free):
     H0 = np.abs(vacuo.system.frf(f, inputs=['force'], outputs=['fz'])[:, 0, 0])
     f0, _ = local_maxima(f[window], H0[window])
     assert f0.size == 0
-    H = np.abs(free.system.frf(f, inputs=['force'], outputs=['fz'])[:, 0, 0])
     fc, hc = cavity_peak(free.system, 'force', f010)
     assert abs(fc / f010 - 1) < 0.1
     assert hc > H0[window].max()

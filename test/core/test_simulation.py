@@ -285,3 +285,19 @@ def test_free_case_has_no_contact_rule(config):
     assert np.all(res.status == 0)
     static = sim.variant.modal.dc_gain() @ np.array([-100.0, 0.0])
     assert np.max(np.abs(res.wrench - static)) < 1e-9 * np.abs(static).max()
+
+
+def test_replay_simulator_builds_only_the_configured_variant(config, sim):
+    """switchable=False: one variant, the same numbers, switches still honoured."""
+    lean = Simulator(config, background=False, switchable=False)
+    assert len(lean.variants) == 1
+    t = np.arange(400) / FS
+    road = 1e-4 * np.sin(2 * np.pi * 220.0 * t)
+    sim.set_controls({'cavity.enabled': True,
+                      'controls.secondary_cavities.enabled': False,
+                      'controls.acoustic_damping.enabled': False})
+    sim.reset()
+    np.testing.assert_array_equal(lean.run(t, road).wrench, sim.run(t, road).wrench)
+    lean.set_controls({'controls.acoustic_damping.enabled': True})
+    lean.reset()
+    assert np.all(np.isfinite(lean.run(t, road).wrench))

@@ -58,10 +58,9 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     inputs = bags.read_inputs(args.bag, wheel_joint=config.values['wheel_joint'])
     t1 = time.perf_counter()
-    # The simulator also builds, in a background thread, variants for control switches
-    # that a replay never makes; they compete with the run and the writing for the CPU
-    # but are not waited for (the process may end before they are done).
-    sim = Simulator(config, case=args.case)
+    # A replay never switches controls: only the configured variant (and its
+    # wheel-angle grid when tubes are on) is built, in this thread.
+    sim = Simulator(config, case=args.case, background=False, switchable=False)
     t_setup = time.perf_counter()
     res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle)
     t2 = time.perf_counter()
