@@ -540,3 +540,31 @@ def test_use_sim_time_stamps_diagnostics_with_clock(ros, small_params):
     stamps = [cv.stamp_to_ns(m.header.stamp) for m in ros.diagnostics]
     assert stamps and all(start <= s <= start + 40 * 50_000_000 for s in stamps), stamps
     assert node.get_clock().now().nanoseconds >= start
+
+
+@pytest.mark.dds
+def test_hub_displacement_is_used_and_rigid_translation_gives_no_force(ros, small_params):
+    """
+    Road and hub raised together by 1 mm load the spindle with nothing; the road alone does.
+
+    The first road sample (no hub message yet: hub 0) starts at static equilibrium:
+    fz = H_fz,road(0) x 1 mm, the static stiffness of the model's frequency-domain
+    solution (tolerance 1e-9 relative: the same static solve to round-off). After
+    hub_displacement = 1 mm arrives, a sample after a gap longer than max_gap_s restarts
+    at equilibrium of road = hub = 1 mm: a rigid translation of tire and road compresses
+    nothing (eps = 0) and accelerates nothing, so the wrench is zero; tolerance 1e-9 of
+    the road-only force (round-off of the static solve).
+    """
+    node = in_process_node(ros, params=[small_params])
+    wheel = ros.wheel('')
+    wheel.handshake()
+    system = viscous_system(SMALL)
+    static = fz_frf(system, [0.0])[0].real * 1e-3
+    out = wheel.stream([T0_NS, T0_NS + 1_000_000], [1e-3, 1e-3])
+    assert out[0].wrench.force.z == pytest.approx(static, rel=1e-9)
+    wheel.hub_pub.publish(cv.hub_msg(T0_NS, 1e-3))
+    ros.spin_until(lambda: node.side_counts['hub_messages'] == 1, TIMEOUT_S, 'the hub')
+    out = wheel.stream([T0_NS + 200_000_000], [1e-3])                 # gap: 199 ms
+    w = cv.msg_to_wrench(out[0])
+    # forces [N] against the static force; moments [N m] against it times 1 m
+    assert np.all(np.abs(w) <= 1e-9 * abs(static)), w
