@@ -127,18 +127,28 @@ def wrench_to_msg(wrench: NDArray, stamp: Time, frame_id: str) -> WrenchStamped:
         If the wrench has the wrong shape or a non-finite entry (never published).
 
     """
-    w = np.asarray(wrench, dtype=float)
-    if w.shape != (6,):
-        raise InputError(f'wrench: expected shape (6,), got {w.shape}')
-    if not np.all(np.isfinite(w)):
-        raise InputError(f'wrench: non-finite entries {w.tolist()}')
     msg = WrenchStamped()
-    msg.header.stamp = copy_stamp(stamp)
     msg.header.frame_id = frame_id
-    fx, fy, fz, mx, my, mz = w.tolist()
+    return fill_wrench_msg(msg, wrench, stamp)
+
+
+def fill_wrench_msg(msg: WrenchStamped, wrench: NDArray, stamp: Time) -> WrenchStamped:
+    """
+    Write a ``(6,)`` wrench and a stamp into an existing message; return it.
+
+    For a publisher that reuses one message (rclpy serializes it during ``publish``);
+    ``header.frame_id`` is left as it is. Checks as :func:`wrench_to_msg`: the message is
+    not touched when the wrench is refused.
+    """
+    values = np.asarray(wrench, dtype=float).tolist()
+    if not isinstance(values, list) or len(values) != 6 or isinstance(values[0], list):
+        raise InputError(f'wrench: expected shape (6,), got {np.shape(wrench)}')
+    if not all(map(math.isfinite, values)):
+        raise InputError(f'wrench: non-finite entries {values}')
+    msg.header.stamp.sec = stamp.sec
+    msg.header.stamp.nanosec = stamp.nanosec
     force, torque = msg.wrench.force, msg.wrench.torque
-    force.x, force.y, force.z = fx, fy, fz
-    torque.x, torque.y, torque.z = mx, my, mz
+    force.x, force.y, force.z, torque.x, torque.y, torque.z = values
     return msg
 
 

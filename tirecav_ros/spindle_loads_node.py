@@ -376,6 +376,8 @@ class SpindleLoadsNode(Node):
 
         self._wrench_pub = self.create_publisher(WrenchStamped, 'spindle_wrench',
                                                  stream_qos(depth))
+        self._out = WrenchStamped()             # reused: publish() serializes it at once
+        self._out.header.frame_id = self._frame_id
         self._preload_pub = self.create_publisher(WrenchStamped, 'spindle_preload',
                                                   PRELOAD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
@@ -558,7 +560,7 @@ class SpindleLoadsNode(Node):
                 f'road_height sample at {stamp_ns} ns: {status}: {result.message}',
                 throttle_duration_sec=_LOG_THROTTLE_S)
         try:
-            out = conversions.wrench_to_msg(result.wrench, msg.header.stamp, self._frame_id)
+            out = conversions.fill_wrench_msg(self._out, result.wrench, msg.header.stamp)
         except InputError as exc:
             self.stats.counts['rejected_nonfinite'] += 1
             self.stats.last_rejection = f'non-finite output: {exc}'
