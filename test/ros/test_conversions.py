@@ -69,12 +69,24 @@ def test_wrench_round_trip_and_stamp_copied():
 
 
 @pytest.mark.parametrize('bad', [[0, 0, math.nan, 0, 0, 0], [math.inf, 0, 0, 0, 0, 0],
-                                 [0, 0, 0], np.zeros((2, 6))],
-                         ids=['nan', 'inf', 'short', 'two_rows'])
+                                 [0, 0, 0], np.zeros((2, 6)), np.zeros((6, 1)), 1.0],
+                         ids=['nan', 'inf', 'short', 'two_rows', 'column', 'scalar'])
 def test_wrench_to_msg_refuses_bad_wrench(bad):
     """A non-finite or misshapen wrench is an InputError: it is never published."""
     with pytest.raises(InputError, match='wrench'):
         cv.wrench_to_msg(bad, Time(), 'f')
+
+
+def test_fill_wrench_msg_reuses_and_leaves_refused_message_alone():
+    """Filling a reused message overwrites wrench and stamp; a refused wrench changes nothing."""
+    msg = cv.wrench_to_msg(np.arange(6.0), Time(sec=1, nanosec=2), 'hub')
+    cv.fill_wrench_msg(msg, -np.arange(6.0), Time(sec=3, nanosec=4))
+    np.testing.assert_array_equal(cv.msg_to_wrench(msg), -np.arange(6.0))
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (3, 4, 'hub')
+    with pytest.raises(InputError, match='non-finite'):
+        cv.fill_wrench_msg(msg, [0, 0, math.nan, 0, 0, 0], Time(sec=5))
+    np.testing.assert_array_equal(cv.msg_to_wrench(msg), -np.arange(6.0))
+    assert msg.header.stamp.sec == 3
 
 
 def test_input_messages():
