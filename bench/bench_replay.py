@@ -8,11 +8,9 @@ the output bag, the real-time factor, the bag sizes and the peak memory: the pro
 maximum resident set size, and the peak of Python / numpy allocations (tracemalloc)
 during the bag reading and writing alone (which stream one MCAP chunk at a time).
 
-The model is the default tire with ``reduction.angle_step_deg = 90``: the tubes are
-off, so the rotating-tube grid the simulator builds for a later switch (72 variants at
-the default 5 deg, in a background thread that competes with the replay for the CPU)
-is never used; 90 deg keeps that grid at 4 variants and the figures clean. The set-up
-(every control combination) is reported apart from the run.
+The model is the default tire, set up as ``tirecav replay`` sets it up: only the
+configured control combination (no variants for switches a replay never makes). The
+set-up is reported apart from the run.
 
 Run: ``.venv/bin/python bench/bench_replay.py [--duration S] [--rate-hz R]``.
 """
@@ -52,7 +50,7 @@ def main(argv=None) -> int:
 
     work = tempfile.mkdtemp(prefix='bench_replay.')
     try:
-        config = ModelConfig.from_params({'reduction.angle_step_deg': 90.0})
+        config = ModelConfig.default()
         a, h = config.tire.outer_radius, config.contact.static_depth
         t0 = time.perf_counter()
         prof = iso8608_profile('C', 20.0, args.duration, args.rate_hz, seed=1,
@@ -68,8 +66,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         inputs = bags.read_inputs(src)
         t1 = time.perf_counter()
-        sim = Simulator(config, case='deformed')
-        sim.wait_ready()
+        sim = Simulator(config, case='deformed', background=False, switchable=False)
         t2 = time.perf_counter()
         res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle)
         t3 = time.perf_counter()
