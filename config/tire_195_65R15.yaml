@@ -1,6 +1,7 @@
 # Default tire: seed Table 2.1 (195/65 R15), SI units. A ROS 2 parameters file, read
-# by the node (--ros-args --params-file FILE) and by `tirecav --config FILE`.
-spindle_loads:
+# by the node (--ros-args --params-file FILE) and by `tirecav --config FILE`. The key
+# /**/spindle_loads matches the node in any namespace (/fl/spindle_loads, ...).
+/**/spindle_loads:
   ros__parameters:
     tire:
       width: 0.195  # Tread band width L_T [m]
