@@ -247,31 +247,65 @@ class AssembledSystem:
             out[k] = np.linalg.solve(Z, (self.B - w * w * self.B_acc) @ u)
         return out
 
-    def viscous_equivalent(self) -> 'AssembledSystem':
+    def viscous_equivalent(self, mapping: str = 'coupled') -> 'AssembledSystem':
         """
         Return the system with the hysteretic part replaced by modal viscous damping.
 
-        Each coordinate i with loss ``K_loss[i, i] = eta_i K[i, i]`` gets the viscous
-        coefficient ``c_i = K_loss[i, i] / omega_i`` with ``omega_i^2 = K[i, i] /
-        M[i, i]``: equal dissipation at the coordinate's own resonance (the loss factor
-        eta becomes the damping ratio eta / 2). Off resonance the viscous form damps in
-        proportion to omega / omega_i; the peak heights agree to O(eta^2). Off-diagonal
-        K_loss terms (none in the assembled tire) are rejected.
+        Parameters
+        ----------
+        mapping : str
+            ``coupled`` (default): in the modes of the coupled undamped system
+            ``K v = omega^2 M v`` (right eigenvectors V, left U with U^T M V = I), the
+            modal loss matrix ``E = U^T K_loss V`` becomes the viscous matrix
+            ``E_jk / sqrt(omega_j omega_k)``, i.e. ``C += M V [E_jk / sqrt(w_j w_k)] V^-1``:
+            equal dissipation at every coupled resonance (and between close modes, such
+            as the split tube-cavity pair), so each peak, the cavity one included, whose
+            loss comes from shell modes far below it, keeps its height to O(eta^2).
+            ``uncoupled``: per coordinate, ``c_i = K_loss[i, i] / omega_i`` with
+            ``omega_i^2 = K[i, i] / M[i, i]``: equal dissipation at each coordinate's
+            own resonance; a coupled peak fed by off-resonant coordinates is damped too
+            much (the cavity peak of the default tire comes out about 1 dB low).
+
+        Off resonance the viscous form damps in proportion to omega / omega_k.
+        Frequency-dependent terms (:attr:`extra`) are dropped: the time domain uses the
+        constant matrices.
         """
-        off = self.K_loss - np.diag(np.diag(self.K_loss))
-        if np.any(off != 0.0):
-            raise TirecavError('viscous_equivalent: K_loss must be diagonal')
-        kl = np.diag(self.K_loss)
-        k = np.diag(self.K)
-        m = np.diag(self.M)
-        c = np.zeros_like(kl)
-        mask = kl != 0.0
-        if np.any(mask & ((k <= 0.0) | (m <= 0.0))):
-            raise TirecavError('viscous_equivalent: lossy coordinate without a positive '
-                               'stiffness and mass')
-        c[mask] = kl[mask] / np.sqrt(k[mask] / m[mask])
-        return replace(self, C=self.C + np.diag(c), K_loss=np.zeros_like(self.K_loss),
-                       extra=())
+        if mapping not in ('coupled', 'uncoupled'):
+            raise TirecavError(f"viscous_equivalent: mapping must be 'coupled' or "
+                               f"'uncoupled', got {mapping!r}")
+        zero = np.zeros_like(self.K_loss)
+        if not np.any(self.K_loss):
+            return replace(self, K_loss=zero, extra=())
+        if mapping == 'uncoupled':
+            off = self.K_loss - np.diag(np.diag(self.K_loss))
+            if np.any(off != 0.0):
+                raise TirecavError('viscous_equivalent: K_loss must be diagonal')
+            kl = np.diag(self.K_loss)
+            k = np.diag(self.K)
+            m = np.diag(self.M)
+            c = np.zeros_like(kl)
+            mask = kl != 0.0
+            if np.any(mask & ((k <= 0.0) | (m <= 0.0))):
+                raise TirecavError('viscous_equivalent: lossy coordinate without a '
+                                   'positive stiffness and mass')
+            c[mask] = kl[mask] / np.sqrt(k[mask] / m[mask])
+            return replace(self, C=self.C + np.diag(c), K_loss=zero, extra=())
+        from scipy import linalg
+        m = np.abs(np.diag(self.M))
+        scale = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
+        S = scale[:, None] * scale[None, :]
+        Ms, Ks, Ls = self.M * S, self.K * S, self.K_loss * S
+        w2, V = linalg.eig(Ks, Ms)
+        if np.any(~np.isfinite(w2)) or np.any(w2.real <= 0.0):
+            raise TirecavError('viscous_equivalent: the undamped system has a mode '
+                               'without positive stiffness')
+        Vinv = np.linalg.inv(V)
+        E = Vinv @ np.linalg.solve(Ms, Ls) @ V                          # U^T K_loss V
+        w = np.sqrt(w2)
+        Cm = E / np.sqrt(np.outer(w, w))       # e_jk / sqrt(omega_j omega_k)
+        Cs = Ms @ V @ Cm @ Vinv
+        C_add = Cs.real / S
+        return replace(self, C=self.C + C_add, K_loss=zero, extra=())
 
     def pruned(self) -> 'AssembledSystem':
         """

@@ -257,3 +257,25 @@ def test_pruning_keeps_the_transfer_function():
         f = np.linspace(1.0, 500.0, 12)
         H, H0 = pruned.frf(f), full.frf(f, method='direct')
         np.testing.assert_allclose(H, H0, atol=1e-9 * np.abs(H0).max())
+
+
+@pytest.mark.parametrize('case, inp', [('free', 'force'), ('deformed', 'road')])
+@pytest.mark.parametrize('controls', [{}, {'controls.acoustic_damping.enabled': True},
+                                      {'controls.secondary_cavities.enabled': True}],
+                         ids=['plain', 'acoustic-damping', 'tubes'])
+def test_viscous_equivalent_keeps_the_cavity_peak(case, inp, controls):
+    """
+    The coupled-mode viscous form keeps the cavity peak of the hysteretic model (0.1 dB).
+
+    The coupled cavity mode draws its loss from shell modes far below it; mapping each
+    coordinate at its own resonance over-damps it (checked to be worse here), while the
+    coupled-mode mapping matches the dissipation at every coupled resonance. 0.1 dB: half
+    the time domain's 0.2 dB budget; a single mode differs by eta^2 / 8 (1e-3 dB).
+    """
+    model = build_model(CFG.with_values(controls), case)
+    f010 = model.cavity.freq_hz[1]
+    ref = cavity_peak(model.system, inp, f010)[1]
+    coupled = cavity_peak(model.system.viscous_equivalent(), inp, f010)[1]
+    uncoupled = cavity_peak(model.system.viscous_equivalent('uncoupled'), inp, f010)[1]
+    assert abs(20 * np.log10(coupled / ref)) < 0.1
+    assert abs(np.log(coupled / ref)) <= abs(np.log(uncoupled / ref))

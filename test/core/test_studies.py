@@ -234,12 +234,12 @@ def test_acoustic_damping_lowers_the_cavity_peak_only():
     assert change[2] / change[1] == pytest.approx(3.0, rel=0.1)
 
 
-def test_viscous_equivalent_of_the_acoustic_loss_keeps_the_cavity_peak():
+def test_uncoupled_viscous_form_of_the_acoustic_loss_lowers_the_cavity_peak():
     """
-    The time domain's viscous form of eta_A = 0.03 lowers the cavity peak by f_pk / f_010.
+    The per-coordinate viscous form of eta_A = 0.03 lowers the cavity peak by f_pk / f_010.
 
-    ``viscous_equivalent`` puts ``c = eta K / omega_k`` on each mode: equal dissipation at
-    the mode's own (uncoupled) frequency. The coupled peak sits at f_pk > f_010, where the
+    ``viscous_equivalent('uncoupled')`` puts ``c = eta K / omega_k`` on each coordinate:
+    equal dissipation at the coordinate's own (uncoupled) frequency. The coupled peak sits at f_pk > f_010, where the
     viscous loss is ``eta f_pk / f_010``: the peak falls by ``20 log10(f_pk / f_010)``
     (model-notes item 8: the difference from the hysteretic form at the resonance).
     """
@@ -252,7 +252,7 @@ def test_viscous_equivalent_of_the_acoustic_loss_keeps_the_cavity_peak():
     system = build_model(cfg, 'free').system
     f010 = cavity_frequency(cfg)
     peaks = []
-    for s in (system, system.viscous_equivalent()):
+    for s in (system, system.viscous_equivalent('uncoupled')):
         r = _Response(dc_replace(s))
         mag = np.abs(r(GRID)[:, 0])
         f_pk, _ = cavity_peak(GRID, mag, f010)
