@@ -7,9 +7,9 @@ Usage::
 
 Every wheel reads the same parameters file (default: the installed
 ``share/tirecav_ros/config/tire_195_65R15.yaml``). Its ``spindle_loads`` section is read
-here and handed to each node as a parameter dictionary, because a plain
-``spindle_loads:`` key of a parameters file matches only the node in the root namespace
-(``/spindle_loads``), not ``/fl/spindle_loads``. Each wheel gets its own ``frame_id``
+here and handed to each node as a parameter dictionary, so that a user's file keyed
+``spindle_loads:`` (which matches only ``/spindle_loads``, not ``/fl/spindle_loads``)
+works as well as the default ``/**/spindle_loads:``. Each wheel gets its own ``frame_id``
 (``<wheel>_wheel_hub``) and ``wheel_joint`` (``<wheel>_wheel_joint``); its topics are
 ``/<wheel>/road_height``, ``/<wheel>/spindle_wrench`` and so on. The published wrench is
 in the frame of a left-hand wheel (docs/architecture.md): for fr and rr negate fy, mx,
@@ -48,7 +48,10 @@ def _wheel_nodes(context, *args, **kwargs) -> list:
         params['wheel_joint'] = f'{wheel}_wheel_joint'
         nodes.append(Node(package=PACKAGE, executable=EXECUTABLE, name=NODE_NAME,
                           namespace=wheel, parameters=[params], output='screen',
-                          emulate_tty=True))
+                          emulate_tty=True,
+                          # one BLAS thread per node: four nodes share the cores
+                          additional_env={'OMP_NUM_THREADS': '1',
+                                          'OPENBLAS_NUM_THREADS': '1'}))
     return nodes
 
 
