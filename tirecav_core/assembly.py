@@ -264,11 +264,15 @@ class AssembledSystem:
             ``uncoupled``: per coordinate, ``c_i = K_loss[i, i] / omega_i`` with
             ``omega_i^2 = K[i, i] / M[i, i]``: equal dissipation at each coordinate's
             own resonance; a coupled peak fed by off-resonant coordinates is damped too
-            much (the cavity peak of the default tire comes out about 1 dB low).
+            much (the cavity peak of the default tire comes out 2-5 dB low).
 
-        Off resonance the viscous form damps in proportion to omega / omega_k.
-        Frequency-dependent terms (:attr:`extra`) are dropped: the time domain uses the
-        constant matrices.
+        Returns
+        -------
+        AssembledSystem
+            ``K_loss`` zero, the damping in C. Off resonance the viscous form damps in
+            proportion to omega / omega_k. Frequency-dependent terms (:attr:`extra`)
+            are dropped: the time domain uses the constant matrices.
+
         """
         if mapping not in ('coupled', 'uncoupled'):
             raise TirecavError(f"viscous_equivalent: mapping must be 'coupled' or "

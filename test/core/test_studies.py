@@ -239,8 +239,9 @@ def test_uncoupled_viscous_form_of_the_acoustic_loss_lowers_the_cavity_peak():
     The per-coordinate viscous form of eta_A = 0.03 lowers the cavity peak by f_pk / f_010.
 
     ``viscous_equivalent('uncoupled')`` puts ``c = eta K / omega_k`` on each coordinate:
-    equal dissipation at the coordinate's own (uncoupled) frequency. The coupled peak sits at f_pk > f_010, where the
-    viscous loss is ``eta f_pk / f_010``: the peak falls by ``20 log10(f_pk / f_010)``
+    equal dissipation at the coordinate's own (uncoupled) frequency. The coupled peak sits
+    at f_pk > f_010, where the viscous loss is ``eta f_pk / f_010``: the peak falls by
+    ``20 log10(f_pk / f_010)``
     (model-notes item 8: the difference from the hysteretic form at the resonance).
     """
     from dataclasses import replace as dc_replace
