@@ -2,16 +2,13 @@
 
 import json
 import math
-import os
-import shutil
-import subprocess
-import sys
 import warnings
 
 import numpy as np
 import pytest
 from scipy.special import jvp, yvp
 
+from tirecav_cli import run_tirecav
 from tirecav_core.cavity import (blevins_frequency, cavity_modes, cross_product_residual,
                                  cross_product_roots, gas_properties, gas_temperature_c,
                                  SCAN_POINTS_PER_SPACING, speed_of_sound_for_frequency)
@@ -387,14 +384,7 @@ def test_bad_arguments():
 
 
 def _tirecav(*args):
-    exe = os.path.join(os.path.dirname(sys.executable), 'tirecav')
-    if not os.path.exists(exe):
-        exe = shutil.which('tirecav')
-    if exe is None:
-        pytest.skip('tirecav console script not installed')
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    return subprocess.run([exe, 'cavity-modes', *args], capture_output=True, text=True,
-                          env=env, timeout=120)
+    return run_tirecav('cavity-modes', *args)
 
 
 @pytest.mark.parametrize('override,name', [

@@ -2,10 +2,6 @@
 
 from dataclasses import fields, replace
 import math
-import os
-import shutil
-import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -13,6 +9,7 @@ import pytest
 from scipy import linalg
 from scipy.optimize import brentq
 
+from tirecav_cli import run_tirecav
 from tirecav_core.coupling import CavityBlock
 from tirecav_core.errors import ParameterError, TirecavWarning
 from tirecav_core.model import build_model
@@ -544,14 +541,7 @@ def test_wheel_angle_must_be_finite():
 
 
 def _tirecav(*args):
-    exe = os.path.join(os.path.dirname(sys.executable), 'tirecav')
-    if not os.path.exists(exe):
-        exe = shutil.which('tirecav')
-    if exe is None:
-        pytest.skip('tirecav console script not installed')
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    return subprocess.run([exe, *args], capture_output=True, text=True, env=env,
-                          timeout=300)
+    return run_tirecav(*args)
 
 
 @pytest.mark.parametrize('override,name', [

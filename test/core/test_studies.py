@@ -3,14 +3,11 @@
 import csv
 import json
 import math
-import os
-import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from tirecav_cli import run_tirecav
 from tirecav_core.cavity import cavity_modes, speed_of_sound_for_frequency
 from tirecav_core.errors import ParameterError
 from tirecav_core.parameters import ModelConfig
@@ -272,14 +269,7 @@ def test_uncoupled_viscous_form_of_the_acoustic_loss_lowers_the_cavity_peak():
 
 
 def _tirecav(*args):
-    exe = os.path.join(os.path.dirname(sys.executable), 'tirecav')
-    if not os.path.exists(exe):
-        exe = shutil.which('tirecav')
-    if exe is None:
-        pytest.skip('tirecav console script not installed')
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', MPLBACKEND='Agg')
-    return subprocess.run([exe, 'study', *args], capture_output=True, text=True, env=env,
-                          timeout=300)
+    return run_tirecav('study', *args)
 
 
 def test_cli_study_writes_png_csv_json(tmp_path):

@@ -1,23 +1,17 @@
 """The analysis command line: modes, frf, static (subprocess, as a user runs it)."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from tirecav_cli import run_tirecav
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
 
-EXE = os.path.join(os.path.dirname(sys.executable), 'tirecav')
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
 
 def run(*args, check=True):
-    proc = subprocess.run([EXE, *args], capture_output=True, text=True, timeout=300,
-                          cwd=ROOT)
+    proc = run_tirecav(*args)
     if check:
         assert proc.returncode == 0, proc.stderr
     return proc
