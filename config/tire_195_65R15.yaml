@@ -30,9 +30,10 @@
       residual_axial_order: 2000  # Axial orders summed for the static (residual-flexibility) correction
       cavity_fmax_hz: 1500.0  # Keep acoustic cavity modes below this frequency [Hz]
       cavity_max_circ_order: 12  # Largest circumferential order p of cavity modes
-      contact_points: 24  # Collocation points across the contact patch (circumferential)
+      contact_points: 24  # Gauss points across the contact patch (circumferential)
     output:
       rim_pressure_path: true  # Add the cavity pressure on the rim to the spindle wrench
+      wheel_side: left  # Side of the car: right mirrors the tire across the x-z plane (fy, mx, mz negated)
     controls:
       secondary_cavities:
         enabled: false  # Rim-mounted secondary cavities (tubes with screens) active

@@ -11,9 +11,9 @@ here and handed to each node as a parameter dictionary, so that a user's file ke
 ``spindle_loads:`` (which matches only ``/spindle_loads``, not ``/fl/spindle_loads``)
 works as well as the default ``/**/spindle_loads:``. Each wheel gets its own ``frame_id``
 (``<wheel>_wheel_hub``) and ``wheel_joint`` (``<wheel>_wheel_joint``); its topics are
-``/<wheel>/road_height``, ``/<wheel>/spindle_wrench`` and so on. The published wrench is
-in the frame of a left-hand wheel (docs/architecture.md): for fr and rr negate fy, mx,
-mz downstream.
+``/<wheel>/road_height``, ``/<wheel>/spindle_wrench`` and so on. fr and rr run with
+``output.wheel_side: right``: their tire is the mirror image of the left-hand one
+(docs/architecture.md), so every wheel publishes in the same vehicle-aligned frame.
 """
 
 import os
@@ -46,6 +46,7 @@ def _wheel_nodes(context, *args, **kwargs) -> list:
         params = dict(shared)
         params['frame_id'] = f'{wheel}_wheel_hub'
         params['wheel_joint'] = f'{wheel}_wheel_joint'
+        params['output.wheel_side'] = 'right' if wheel.endswith('r') else 'left'
         nodes.append(Node(package=PACKAGE, executable=EXECUTABLE, name=NODE_NAME,
                           namespace=wheel, parameters=[params], output='screen',
                           emulate_tty=True,

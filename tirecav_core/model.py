@@ -156,11 +156,31 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
 
     _add_residual_modes(builder, structure, acc_loads, tire.loss_factor)
     system = builder.build()
+    if config.wheel_side == 'right':
+        system, preload = _mirror(system, preload)
     if prune:
         system = system.pruned()
     return TireModel(config=config, case=case, wheel_angle_rad=float(wheel_angle_rad),
                      system=system, structure=structure, cavity=cavity, contact=contact,
                      preload=preload)
+
+
+#: Sign of each wrench component under the mirror y -> -y: forces are vectors, moments
+#: pseudo-vectors (det = -1), so fy, mx and mz change sign and the spin moment my does not.
+MIRROR = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+
+
+def _mirror(system: AssembledSystem, preload: NDArray):
+    """
+    Return the system and preload of the right-hand wheel.
+
+    The model is built for a left-hand wheel (outboard +y, ``docs/architecture.md``); a
+    right-hand wheel is its mirror image across the x-z plane. The wheel turns in the x-z
+    plane, which the mirror leaves alone, so inputs and angles are unchanged.
+    """
+    from dataclasses import replace
+    return (replace(system, Cx=MIRROR[:, None] * system.Cx, D=MIRROR[:, None] * system.D),
+            MIRROR * np.asarray(preload))
 
 
 @functools.lru_cache(maxsize=8)

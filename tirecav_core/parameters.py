@@ -205,6 +205,9 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
     # Outputs.
     _p('output.rim_pressure_path', 'bool', True, '-',
        'Add the cavity pressure on the rim to the spindle wrench'),
+    _p('output.wheel_side', 'str', 'left', '-',
+       'Side of the car: right mirrors the tire across the x-z plane (fy, mx, mz negated)',
+       choices=('left', 'right')),
     # Controls (seed Chapter 4).
     _p('controls.secondary_cavities.enabled', 'bool', False, '-',
        'Rim-mounted secondary cavities (tubes with screens) active', runtime=True),
@@ -651,6 +654,7 @@ class ModelConfig:
     secondary_cavities: SecondaryCavityParameters
     acoustic_damping: AcousticDampingParameters
     rim_pressure_path: bool
+    wheel_side: str
     values: Mapping = field(repr=False, compare=False)
 
     @classmethod
@@ -676,6 +680,7 @@ class ModelConfig:
             acoustic_damping=_build(AcousticDampingParameters, 'controls.acoustic_damping.',
                                     flat),
             rim_pressure_path=flat['output.rim_pressure_path'],
+            wheel_side=flat['output.wheel_side'],
             values=MappingProxyType(flat),
         )
 

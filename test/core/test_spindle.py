@@ -146,3 +146,23 @@ def test_static_correction_convergence():
     # averaged by the cumulative n = 1 terms)
     limit = errors[-1]
     assert abs(errors[0] - limit) > abs(errors[1] - limit) > abs(errors[2] - limit)
+
+
+def test_right_hand_wheel_is_the_mirror_image():
+    """Right wheel: the static load and its moment about the spindle, mirrored in y."""
+    theta = np.deg2rad(37.0)
+    cfg = ModelConfig.default().replace(cavity__enabled=False, excitation__angle_deg=37.0,
+                                        output__wheel_side='right')
+    H = build_model(cfg, 'free').system.frf([1.0], inputs=['force'])[0, :, 0]
+    # the mirrored tire: load point at y = -(d + x), force e_r(theta) (in the x-z plane)
+    e_r = radial_unit(theta)
+    r = TIRE.outer_radius * e_r - np.array([0.0, TIRE.spindle_offset + 0.5 * TIRE.width, 0.0])
+    M_expected = np.cross(r, e_r)
+    # 0.5 %: as for the left wheel (the DM bead reactions of a static load)
+    assert np.linalg.norm(H[:3] - e_r * np.dot(e_r, H[:3])) < 0.005
+    # real part: the moment's phase (about 2 deg, hysteretic damping) costs 6e-4
+    assert np.linalg.norm(H[3:].real - M_expected) < 0.005 * np.linalg.norm(M_expected)
+    left = build_model(cfg.replace(output__wheel_side='left'), 'free').system.frf(
+        [1.0, 220.0], inputs=['force'])[:, :, 0]
+    right = build_model(cfg, 'free').system.frf([1.0, 220.0], inputs=['force'])[:, :, 0]
+    np.testing.assert_allclose(right, left * np.array([1, -1, 1, -1, 1, -1]), rtol=1e-12)
