@@ -10,26 +10,17 @@ per-frequency products. The BLAS thread count matters on a shared machine: compa
 import datetime
 import os
 import platform
-import statistics
 import time
 import warnings
 
 import numpy as np
 
+from timing import median_s
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
 from tirecav_core.studies import quarter_wave_length, run_study
 
 SC = 'controls.secondary_cavities.'
-
-
-def _median_s(func, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -43,16 +34,16 @@ def main() -> None:
     perforate = base.with_values({SC + 'enabled': True, SC + 'screen.model': 'perforate'})
     resistive = base.with_values({SC + 'enabled': True})
 
-    t = _median_s(lambda: build_model(base, 'free'), 5)
+    t = median_s(lambda: build_model(base, 'free'), 5)
     print(f'assembly, free tire, no tubes: {t * 1e3:.0f} ms (median of 5), '
           f'{build_model(base, "free").system.n_states} states')
-    t = _median_s(lambda: build_model(perforate, 'free'), 5)
+    t = median_s(lambda: build_model(perforate, 'free'), 5)
     system = build_model(perforate, 'free').system
     print(f'assembly, free tire, two tubes + perforate: {t * 1e3:.0f} ms (median of 5), '
           f'{system.n_states} states')
     with warnings.catch_warnings():
         warnings.simplefilter('ignore')
-        t = _median_s(lambda: build_model(perforate, 'deformed'), 3)
+        t = median_s(lambda: build_model(perforate, 'deformed'), 3)
         n = build_model(perforate, 'deformed').system.n_states
     print(f'assembly, deformed tire, two tubes + perforate: {t * 1e3:.0f} ms (median of 3), '
           f'{n} states')
@@ -77,12 +68,12 @@ def main() -> None:
     def eig_only():
         build_model(perforate, 'free').system._eig()
 
-    t_all = _median_s(frf_perforate, 3)
-    t_eig = _median_s(eig_only, 3)
+    t_all = median_s(frf_perforate, 3)
+    t_eig = median_s(eig_only, 3)
     print(f'4000-point FRF, two tubes + perforate (eig + Woodbury per frequency): '
           f'{t_all:.2f} s incl. assembly (median of 3); assembly + eigen-decomposition '
           f'{t_eig:.2f} s')
-    t_res = _median_s(lambda: build_model(resistive, 'free').system.frf(
+    t_res = median_s(lambda: build_model(resistive, 'free').system.frf(
         freq, inputs=['force'], outputs=['fz', 'mx']), 3)
     print(f'4000-point FRF, two tubes + resistive screen (no frequency term): {t_res:.2f} s '
           'incl. assembly (median of 3)')
@@ -97,7 +88,7 @@ def main() -> None:
     print(f'length study, free tire: {lengths.size} lengths x {grid.size} frequencies: '
           f'{t_study:.1f} s; optimum {best["value"]:.4f} m, {best["reduction_db"]:.2f} dB')
     one = base.with_values({SC + 'enabled': True, SC + 'length': float(lengths[20])})
-    t_build = _median_s(lambda: build_model(one, 'free'), 3)
+    t_build = median_s(lambda: build_model(one, 'free'), 3)
     s = build_model(one, 'free').system
     t0 = time.perf_counter()
     s._eig()

@@ -7,24 +7,14 @@ solves per frequency for the FRFs. Run: ``.venv/bin/python bench/bench_model.py`
 """
 
 import platform
-import time
 
 import numpy as np
 
+from timing import best
 from tirecav_core import coupling, model as model_module
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
 from tirecav_core.shell import dm_matrix, shell_modes
-
-
-def best(fn, repeat=5):
-    """Return (best wall time [s], last result) of ``fn()``."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
 
 
 def loop_modal_build(cfg):

@@ -25,12 +25,13 @@ import argparse
 import json
 import os
 import platform
-import signal
 import subprocess
 import sys
 import time
 
 import numpy as np
+
+from tirecav_ros.demo import stop_process
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(REPO, 'config', 'tire_195_65R15.yaml')
@@ -68,16 +69,6 @@ def cpu_seconds(pid: int) -> float:
     with open(f'/proc/{pid}/stat', encoding='ascii') as f:
         fields = f.read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
 
 
 def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 600.0) -> dict:
@@ -208,7 +199,7 @@ def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 60
         time.sleep(2.0)                      # the last diagnostics (period 0.5 s)
     finally:
         for p in procs.values():
-            _stop(p)
+            stop_process(p)
         ex.shutdown(timeout_sec=1.0)
         spinner.join(timeout=5.0)
         node.destroy_node()

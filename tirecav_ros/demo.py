@@ -196,6 +196,17 @@ class _Client:
         rclpy.try_shutdown(context=self.context)
 
 
+def stop_process(proc: subprocess.Popen, timeout: float = 10.0) -> None:
+    """Stop a node process as Ctrl-C does (SIGINT), killing it after ``timeout`` [s]."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 def _domain_id() -> int:
     text = os.environ.get('ROS_DOMAIN_ID', '')
     if text.strip():
@@ -296,13 +307,7 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
         finally:
             if client is not None:
                 client.close()
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=10.0)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+            stop_process(proc)
 
     stamps = np.array([conversions.stamp_to_ns(m.header.stamp) for m in client.received])
     expected = t0_ns + np.arange(n) * period_ns
