@@ -368,20 +368,33 @@ class Simulator:
         return int(round(angle_rad / self.angle_step_rad)) % self.n_angles
 
     def _dependent(self, combo: tuple) -> bool:
-        """Return whether a combination depends on the wheel angle (tubes, coupled)."""
-        with self._lock:
-            known = self._angle_dependent.get(combo)
-        if known is None:
-            known = bool(combo[0] and combo[1] and self.n_angles > 1)
-            with self._lock:
-                self._angle_dependent[combo] = known
-        return known
+        """
+        Return whether a combination depends on the wheel angle (tubes, coupled).
+
+        Pure: ``_angle_dependent`` records the combinations already prepared (see
+        :meth:`prepare_loss_factor`) and is written by :meth:`_prepare` only.
+        """
+        return bool(combo[0] and combo[1] and self.n_angles > 1)
 
     def _lookup(self, controls: Mapping[str, Any], angle_rad: float) -> Variant:
         combo = self._combo_key(controls)
         if self._dependent(combo):
             return self._variant_of(combo + (self._angle_index(angle_rad),))
         return self._variant_of(combo + (None,))
+
+    def is_ready(self, controls: Mapping[str, Any], wheel_angle: float = 0.0) -> bool:
+        """
+        Return whether switching to ``controls`` at ``wheel_angle`` [rad] needs no assembly.
+
+        ``controls`` holds the run-time parameters (missing ones keep their current
+        values).
+        """
+        merged = dict(self._controls)
+        merged.update(controls)
+        combo = self._combo_key(merged)
+        index = self._angle_index(wheel_angle) if self._dependent(combo) else None
+        with self._lock:
+            return combo + (index,) in self._variants
 
     @property
     def variants(self) -> Mapping[tuple, Variant]:

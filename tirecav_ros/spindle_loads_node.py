@@ -458,27 +458,9 @@ class SpindleLoadsNode(Node):
         self.get_logger().info(f'preparing controls {changes} (applied when ready)')
         self._worker.submit(self._apply_later, changes, target)
 
-    def _variant_key(self, controls: Dict[str, Any]) -> tuple:
-        """
-        Return the simulator variant key of ``controls`` at the current wheel angle.
-
-        ``(cavity, tubes, damping, loss factor or None, angle index or None)`` as
-        documented by ``tirecav_core.simulation.Variant``; tubes in a coupled cavity
-        depend on the wheel angle (grid of ``n_angles`` steps).
-        """
-        cavity = bool(controls['cavity.enabled'])
-        tubes = bool(controls['controls.secondary_cavities.enabled'])
-        damping = bool(controls['controls.acoustic_damping.enabled'])
-        loss = float(controls['controls.acoustic_damping.loss_factor']) if damping else None
-        index = None
-        n = int(getattr(self._sim, 'n_angles', 1))
-        if cavity and tubes and n > 1:
-            index = int(round(self._angle / self._sim.angle_step_rad)) % n
-        return (cavity, tubes, damping, loss, index)
-
     def _variant_ready(self, controls: Dict[str, Any]) -> bool:
         """Return whether switching to ``controls`` needs no assembly."""
-        return self._variant_key(controls) in self._sim.variants
+        return self._sim.is_ready(controls, self._angle)
 
     def _set_controls(self, changes: Dict[str, Any]) -> None:
         """Apply controls now (the caller holds the lock)."""

@@ -301,3 +301,15 @@ def test_replay_simulator_builds_only_the_configured_variant(config, sim):
     lean.set_controls({'controls.acoustic_damping.enabled': True})
     lean.reset()
     assert np.all(np.isfinite(lean.run(t, road).wrench))
+
+
+def test_is_ready_names_the_built_variants(config):
+    """is_ready is true exactly for the variants built, at the wheel angle asked."""
+    lean = Simulator(config, background=False, switchable=False)
+    assert lean.is_ready({})
+    assert not lean.is_ready({'controls.acoustic_damping.enabled': True})
+    lean.set_controls({'controls.acoustic_damping.enabled': True})
+    lean.step(0.0, 0.0)
+    assert lean.is_ready({'controls.acoustic_damping.enabled': True})
+    tubes = {'controls.secondary_cavities.enabled': True}
+    assert not lean.is_ready(tubes, wheel_angle=0.0)
