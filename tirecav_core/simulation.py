@@ -161,8 +161,9 @@ class Simulator:
         force [N] and hub displacement [m]; no contact rule).
 
     background : bool
-        Build the variants other than the initial one in a background thread (default)
-        instead of in the constructor.
+        Build the rotating-tube variants (the wheel-angle grids) in a background thread
+        (default) instead of in the constructor; every other control combination is
+        built in the constructor either way.
     switchable : bool
         Prepare every control combination for run-time switches (default, the node).
         False prepares only the configured one (with its wheel-angle grid): batch
@@ -172,9 +173,9 @@ class Simulator:
     -----
     Every combination of ``cavity.enabled`` x ``controls.secondary_cavities.enabled`` x
     ``controls.acoustic_damping.enabled`` is prepared for the configured acoustic loss
-    factor: the initial one in the constructor, the others at start-up in the
-    background (a step or switch that needs one not built yet builds it itself, so
-    results never depend on timing). Variants that depend on the wheel angle (tubes in
+    factor in the constructor; the rotating-tube grids follow in the background (a step
+    or switch that needs one not built yet builds it itself, so results never depend
+    on timing). Variants that depend on the wheel angle (tubes in
     a coupled cavity) are built on a grid of ``n = ceil(360 /
     reduction.angle_step_deg)`` equally spaced angles and the nearest grid angle is used
     (error bound in ``docs/time-domain.md``).
@@ -286,7 +287,12 @@ class Simulator:
         first = todo.pop(0) if all_combinations else None
         if first is not None:
             self._variant_of(first)
-        todo += grids
+        # Combinations that do not turn with the wheel are one small eigen-problem each:
+        # build them here, so that switching the cavity or the acoustic damping is
+        # immediate from the first sample; only the rotating-tube grids go to the thread.
+        for key in [k for k in todo if k[4] is None]:
+            self._variant_of(key)
+        todo = [k for k in todo if k[4] is not None] + grids
         if not self._background:
             for key in todo:
                 self._variant_of(key)
