@@ -140,6 +140,8 @@ def test_static_correction_convergence():
             plain = abs(np.linalg.norm(y[:3]) - 1.0)
         y = s.output_basis @ s.static_response(f)
         errors.append(abs(np.linalg.norm(y[:3]) - 1.0))
+    print(f'\nstatic force shortfall: retained modes alone {plain:.4%}; with the correction '
+          f'over 100/400/2000/8000 axial orders: ' + ', '.join(f'{e:.4%}' for e in errors))
     assert plain > 0.01                 # retained modes alone: more than 1 % off
     assert errors[-1] < 0.005
     # the corrected static force approaches its limit monotonically (alternating sum
