@@ -21,7 +21,10 @@ truncated modes.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
+import hashlib
+import threading
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -30,6 +33,45 @@ from numpy.typing import NDArray
 from tirecav_core.errors import TirecavError
 
 WRENCH = ('fx', 'fy', 'fz', 'mx', 'my', 'mz')
+
+#: Undamped decompositions kept by :func:`_undamped_modes` (least recently used dropped).
+UNDAMPED_CACHE_SIZE = 4
+_undamped_cache: 'OrderedDict[bytes, Tuple[NDArray, NDArray, NDArray]]' = OrderedDict()
+_undamped_lock = threading.Lock()
+
+
+def _undamped_modes(Ms: NDArray, Ks: NDArray) -> Tuple[NDArray, NDArray, NDArray]:
+    """
+    Return ``w2, V, V^-1`` of ``Ks v = w2 Ms v``, shared by systems with equal M and K.
+
+    Control variants that differ only in their loss factors (acoustic damping on and off
+    at one wheel angle) have the same undamped modes; the decomposition is computed once
+    and kept in a small LRU keyed by the bytes of both matrices (an exact match).
+    """
+    from scipy import linalg
+    h = hashlib.sha256()
+    for a in (Ms, Ks):
+        a = np.ascontiguousarray(a, dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    key = h.digest()
+    with _undamped_lock:
+        hit = _undamped_cache.get(key)
+        if hit is not None:
+            _undamped_cache.move_to_end(key)
+            return hit
+    w2, V = linalg.eig(Ks, Ms)
+    if np.any(~np.isfinite(w2)) or np.any(w2.real <= 0.0):
+        raise TirecavError('viscous_equivalent: the undamped system has a mode '
+                           'without positive stiffness')
+    out = (w2, V, np.linalg.inv(V))
+    for a in out:
+        a.setflags(write=False)
+    with _undamped_lock:
+        _undamped_cache[key] = out
+        while len(_undamped_cache) > UNDAMPED_CACHE_SIZE:
+            _undamped_cache.popitem(last=False)
+    return out
 
 
 @dataclass(frozen=True)
@@ -294,16 +336,11 @@ class AssembledSystem:
                                    'positive stiffness and mass')
             c[mask] = kl[mask] / np.sqrt(k[mask] / m[mask])
             return replace(self, C=self.C + np.diag(c), K_loss=zero, extra=())
-        from scipy import linalg
         m = np.abs(np.diag(self.M))
         scale = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
         S = scale[:, None] * scale[None, :]
         Ms, Ks, Ls = self.M * S, self.K * S, self.K_loss * S
-        w2, V = linalg.eig(Ks, Ms)
-        if np.any(~np.isfinite(w2)) or np.any(w2.real <= 0.0):
-            raise TirecavError('viscous_equivalent: the undamped system has a mode '
-                               'without positive stiffness')
-        Vinv = np.linalg.inv(V)
+        w2, V, Vinv = _undamped_modes(Ms, Ks)
         E = Vinv @ np.linalg.solve(Ms, Ls) @ V                          # U^T K_loss V
         w = np.sqrt(w2)
         Cm = E / np.sqrt(np.outer(w, w))       # e_jk / sqrt(omega_j omega_k)
