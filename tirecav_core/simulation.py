@@ -35,7 +35,8 @@ equal intervals share one cached discretization and :meth:`Simulator.run` reprod
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
 import hashlib
 import math
 import os
@@ -208,6 +209,8 @@ class Simulator:
             'controls.acoustic_damping.loss_factor': config.acoustic_damping.loss_factor,
         }
         self._h_bar = config.contact.static_depth if case == 'deformed' else None
+        self._mirror = mirror_partners(config.secondary_cavities.angles_deg, self.n_angles)
+        self.mirrored: List[tuple] = []
         self._last_angle = 0.0
         self._prepare(config.acoustic_damping.loss_factor, all_combinations=True)
         self._variant = self._lookup(self._controls, 0.0)
@@ -245,6 +248,11 @@ class Simulator:
         digest = _digest(model.system)
         with self._lock:
             modal = self._modal_by_digest.get(digest)
+        if modal is None and index is not None:
+            modal = self._mirrored(key, model)
+            if modal is not None:
+                with self._lock:
+                    self.mirrored.append(key)
         if modal is None:
             modal = ModalStateSpace.from_system(model.system).reduce(self.fmax_hz,
                                                                      rtol=SILENT_RTOL)
@@ -254,6 +262,31 @@ class Simulator:
                           preload=np.asarray(model.preload, dtype=float))
         with self._lock:
             return self._variants.setdefault(key, variant)
+
+    def _mirrored(self, key: tuple, model) -> Optional[ModalStateSpace]:
+        """
+        Return grid variant ``key`` as the reflection of a built one, or None.
+
+        The mouths at grid angle k reflected through the patch centre (th -> -th) are
+        the mouths at the partner angle m (:func:`mirror_partners`); the tire, the road
+        and the cavity are symmetric about that plane, so the system at k is the system
+        at m with the sine-type coordinates negated, the tubes renumbered and the
+        antisymmetric wrench components negated. That is checked entry by entry on the
+        assembled matrices (:func:`mirror_transform`); only then is the modal system at
+        m transformed (:func:`mirror_modal`), exactly, instead of decomposed again.
+        """
+        partner = self._mirror.get(key[4])
+        if partner is None or partner[0] == key[4]:
+            return None
+        with self._lock:
+            source = self._variants.get(key[:4] + (partner[0],))
+        if source is None:
+            return None
+        source_system = self._model(key[:4], source.angle_rad).system
+        found = mirror_transform(source_system, model.system, partner[1])
+        if found is None:
+            return None
+        return mirror_modal(source.modal, *found, model.system.state_labels)
 
     def _prepare(self, loss: float, all_combinations: bool) -> None:
         """
@@ -276,14 +309,19 @@ class Simulator:
             combos = [c for c in combos if c == current] or [current]
         combos.sort(key=lambda c: c != current)
         todo = []
-        grids = []
+        dependent_combos = []
         for combo in combos:
             dependent = bool(combo[0] and combo[1] and self.n_angles > 1)
             with self._lock:
                 self._angle_dependent[combo] = dependent
             todo.append(combo + ((0,) if dependent else (None,)))
             if dependent:
-                grids += [combo + (j,) for j in _grid_order(self.n_angles)[1:]]
+                dependent_combos.append(combo)
+        # angle by angle, so that the combinations that differ only in their loss factors
+        # share one undamped decomposition (assembly._undamped_modes), and in an order
+        # where the second half of the grid is reflections of the first (_mirrored)
+        grids = [combo + (j,) for j in _grid_order(self.n_angles)[1:]
+                 for combo in dependent_combos]
         first = todo.pop(0) if all_combinations else None
         if first is not None:
             self._variant_of(first)
@@ -704,6 +742,146 @@ def _digest(system) -> bytes:
     h.update('\n'.join(system.state_labels + system.input_names
                        + system.output_names).encode())
     return h.digest()
+
+
+#: Agreement of two assembled matrices entry by entry, relative to the geometric mean of
+#: the row and column scales (the entries of mirrored systems differ by rounding only).
+MIRROR_RTOL = 1e-9
+
+
+def mirror_partners(angles_deg, n_angles: int) -> Dict[int, Tuple[int, Tuple[int, ...]]]:
+    """
+    Pair the wheel-angle grid indices whose tube mouths are mirror images.
+
+    Parameters
+    ----------
+    angles_deg : sequence of float
+        Mouth angles th_j0 [deg] at wheel angle 0.
+    n_angles : int
+        Grid size; grid index k is the wheel angle ``2 pi k / n_angles``.
+
+    Returns
+    -------
+    dict
+        ``k -> (m, perm)``: the mouths at grid angle k reflected through the patch centre
+        (``th -> -th``) are the mouths at grid angle m, tube j at k landing on tube
+        ``perm[j]`` at m. Indices whose reflection is off the grid are absent.
+
+    """
+    th = np.deg2rad(np.asarray(list(angles_deg), dtype=float))
+    out: Dict[int, Tuple[int, Tuple[int, ...]]] = {}
+    if th.size == 0 or n_angles < 2 or not np.all(np.isfinite(th)):
+        return out
+    step = 2.0 * math.pi / n_angles
+    for k in range(n_angles):
+        reflected = -(th + k * step)
+        for i in range(th.size):
+            # tube 0 lands on tube i: th_0 + m step = -(th_0 + k step) - ... mod 2 pi
+            x = (reflected[0] - th[i]) / step
+            m = int(round(x))
+            if abs(x - m) > 1e-9:
+                continue
+            m %= n_angles
+            at_m = th + m * step
+            d = np.abs(np.angle(np.exp(1j * (reflected[:, None] - at_m[None, :]))))
+            hit = d < 1e-9
+            if np.all(hit.sum(axis=1) == 1) and np.all(hit.sum(axis=0) == 1):
+                out[k] = (m, tuple(int(j) for j in np.argmax(hit, axis=1)))
+                break
+    return out
+
+
+def mirror_transform(source, target, perm: Tuple[int, ...]
+                     ) -> Optional[Tuple[NDArray, NDArray, NDArray]]:
+    """
+    Return the reflection that maps AssembledSystem ``source`` onto ``target``, or None.
+
+    ``x_target[i] = sign[i] x_source[idx[i]]``: a coordinate labelled ``...:sin...``
+    (sine-type shell and cavity coordinates, odd about the patch centre) changes sign,
+    tube ``perm[j]`` of the target is tube j of the source, every other coordinate is
+    kept. With ``T`` that signed permutation, the check is ``T M_s T^T = M_t`` (and C,
+    K, K_loss), ``T B_s = B_t`` (and B_acc), ``Cx_t = S Cx_s T^T`` and ``D_t = S D_s``
+    with one sign ``S`` per output, entry by entry to :data:`MIRROR_RTOL`.
+
+    Returns
+    -------
+    idx, sign : ndarray, shape (n,)
+        The signed permutation.
+    out_sign : ndarray, shape (n_out,)
+        ``S``.
+
+    """
+    if (source.input_names != target.input_names
+            or source.output_names != target.output_names):
+        return None
+    tube_of = {int(p): j for j, p in enumerate(perm)}        # target tube -> source tube
+    index = {label: i for i, label in enumerate(source.state_labels)}
+    idx = np.empty(len(target.state_labels), dtype=np.int64)
+    sign = np.ones(len(target.state_labels))
+    for i, label in enumerate(target.state_labels):
+        parts = label.split(':')
+        if parts[0] == 't' and len(parts) > 1 and parts[1].isdigit():
+            j = tube_of.get(int(parts[1]))
+            if j is None:
+                return None
+            parts[1] = str(j)
+        j = index.get(':'.join(parts))
+        if j is None:
+            return None
+        idx[i] = j
+        if 'sin' in parts:
+            sign[i] = -1.0
+    if len(set(idx.tolist())) != idx.size or idx.size != len(source.state_labels):
+        return None
+    for name in ('M', 'C', 'K', 'K_loss'):
+        a = getattr(source, name)[np.ix_(idx, idx)] * np.outer(sign, sign)
+        if not _agree(a, getattr(target, name)):
+            return None
+    for name in ('B', 'B_acc'):
+        if not _agree(sign[:, None] * getattr(source, name)[idx], getattr(target, name)):
+            return None
+    cx = source.Cx[:, idx] * sign[None, :]
+    out_sign = np.ones(cx.shape[0])
+    for o in range(cx.shape[0]):
+        row_s = np.concatenate([cx[o], source.D[o]])
+        row_t = np.concatenate([target.Cx[o], target.D[o]])
+        if not _agree(row_s[None], row_t[None]):
+            if not _agree(-row_s[None], row_t[None]):
+                return None
+            out_sign[o] = -1.0
+    return idx, sign, out_sign
+
+
+def _agree(a: NDArray, b: NDArray) -> bool:
+    """Return whether two matrices agree entry by entry to :data:`MIRROR_RTOL`."""
+    if a.shape != b.shape:
+        return False
+    if a.size == 0:
+        return True
+    mag = np.maximum(np.abs(a), np.abs(b))
+    scale = np.sqrt(mag.max(axis=1)[:, None] * mag.max(axis=0)[None, :])
+    return bool(np.all(np.abs(a - b) <= MIRROR_RTOL * scale))
+
+
+def mirror_modal(modal: ModalStateSpace, idx: NDArray, sign: NDArray, out_sign: NDArray,
+                 state_labels) -> ModalStateSpace:
+    """
+    Return the modal system of the reflected assembly (:func:`mirror_transform`).
+
+    With ``T`` the signed permutation and ``T1 = diag(T, T)`` on the first-order state
+    ``[z; v]``: ``V' = T1 V``, ``W' = W T1^T``, ``S_static' = T1 S_static``,
+    ``G2' = T G2``, ``G3' = T G3``, ``c' = S c``, ``D' = S D``; the eigenvalues and the
+    modal input matrix ``b = W Bs`` are unchanged.
+    """
+    n = idx.size
+    idx1 = np.concatenate([idx, idx + n])
+    sign1 = np.concatenate([sign, sign])
+    return replace(modal, V=sign1[:, None] * modal.V[idx1], W=modal.W[:, idx1] * sign1[None, :],
+                   S_static=sign1[:, None] * modal.S_static[idx1],
+                   G2=sign[:, None] * modal.G2[idx], G3=sign[:, None] * modal.G3[idx],
+                   c=out_sign[:, None] * modal.c, D=out_sign[:, None] * modal.D,
+                   b=modal.b.copy(), lam=modal.lam.copy(), state_labels=tuple(state_labels),
+                   _cache=OrderedDict(), _lock=threading.Lock())
 
 
 def map_state(old: ModalStateSpace, new: ModalStateSpace, q: NDArray, u: NDArray,

@@ -5,7 +5,9 @@ import pytest
 
 from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.parameters import ModelConfig
-from tirecav_core.simulation import map_state, Simulator, STATUSES
+from tirecav_core.model import build_model
+from tirecav_core.simulation import (map_state, mirror_partners, mirror_transform,
+                                     SILENT_RTOL, Simulator, STATUSES)
 from tirecav_core.statespace import ModalStateSpace
 
 FS = 10000.0
@@ -262,6 +264,75 @@ def test_wheel_angle_grid(fresh, sim):
     ys, _ = steps(sim, t, road, angle=angle)
     assert rel(res.wrench, ys) < 1e-12
     assert np.all(np.isfinite(res.wrench))
+
+
+def test_mirror_partners_reflect_the_mouths():
+    """
+    Grid angle k pairs with m when the mouths at k, reflected (th -> -th), are at m.
+
+    Mouths at 0 and 90 deg on a 15 deg grid: at wheel angle phi they sit at phi and
+    phi + 90, reflected at -phi and -phi - 90, which is the pair at 270 - phi (tubes
+    swapped); 135 and 315 deg are their own images. A mouth set whose reflection is
+    off the grid has no partner.
+    """
+    pairs = mirror_partners([0.0, 90.0], 24)
+    assert len(pairs) == 24
+    for k, (m, perm) in pairs.items():
+        assert m == (18 - k) % 24 and perm == (1, 0)
+        assert pairs[m][0] == k
+    assert [k for k, (m, _) in pairs.items() if m == k] == [9, 21]
+    assert mirror_partners([0.0, 7.0], 24) == {}
+    assert mirror_partners([0.0], 4) == {0: (0, (0,)), 1: (3, (0,)), 2: (2, (0,)),
+                                          3: (1, (0,))}
+
+
+def test_mirrored_grid_variants_equal_direct_builds(config, sim):
+    """
+    A grid variant made by reflection equals the one decomposed directly.
+
+    The 90 deg grid of the small model pairs 0 with 3 and 1 with 2. The reflection
+    negates fx, my and mz (a reflection x -> -x: fx is a vector component, my and mz
+    pseudo-vector ones) and keeps fy, fz and mx. Against an independent
+    eigen-decomposition of the assembly at the same angle: FRF over 10-500 Hz equal to
+    1e-9 of its largest entry (rounding of two eigen-decompositions; measured 6e-11 on
+    the default tire), and the wrench of one physical state equal to 1e-9 of its scale.
+    """
+    built = sim.mirrored
+    assert built, 'no grid variant was made by reflection'
+    f = np.linspace(10.0, 500.0, 120)
+    rng = np.random.default_rng(3)
+    for key in built:
+        variant = sim.variants[key]
+        cfg = config.with_values({'controls.acoustic_damping.enabled': key[2],
+                                  'controls.secondary_cavities.enabled': True})
+        if key[3] is not None:
+            cfg = cfg.with_values({'controls.acoustic_damping.loss_factor': key[3]})
+        system = build_model(cfg, wheel_angle_rad=variant.angle_rad).system
+        direct = ModalStateSpace.from_system(system).reduce(sim.fmax_hz, rtol=SILENT_RTOL)
+        H, Hd = variant.modal.frf(f), direct.frf(f)
+        assert np.max(np.abs(H - Hd)) < 1e-9 * np.max(np.abs(Hd)), key
+        x = rng.normal(size=system.n_states) * 1e-6
+        xd = rng.normal(size=system.n_states) * 1e-4
+        u = np.array([1e-3, 0.0])
+        y = variant.modal.output(variant.modal.from_physical(x, xd, u), u)
+        yd = direct.output(direct.from_physical(x, xd, u), u)
+        assert np.max(np.abs(y - yd)) < 1e-9 * np.max(np.abs(yd)), key
+    partner = sim.variants[built[0][:4] + (mirror_partners([0.0, 90.0], 4)[built[0][4]][0],)]
+    found = mirror_transform(
+        build_model(config.with_values({'controls.secondary_cavities.enabled': True}),
+                    wheel_angle_rad=partner.angle_rad).system,
+        build_model(config.with_values({'controls.secondary_cavities.enabled': True}),
+                    wheel_angle_rad=sim.variants[built[0]].angle_rad).system, (1, 0))
+    assert found is not None
+    np.testing.assert_array_equal(found[2], [-1.0, 1.0, 1.0, 1.0, -1.0, -1.0])
+
+
+def test_mirror_transform_refuses_a_system_that_is_not_a_reflection(config):
+    """An assembly at an angle that is not the mirror image is refused (None)."""
+    cfg = config.with_values({'controls.secondary_cavities.enabled': True})
+    a = build_model(cfg, wheel_angle_rad=0.0).system
+    b = build_model(cfg, wheel_angle_rad=np.pi / 2).system
+    assert mirror_transform(a, b, (1, 0)) is None
 
 
 def test_run_rejects_bad_arrays(fresh):
