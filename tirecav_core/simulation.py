@@ -169,6 +169,14 @@ class Simulator:
         Prepare every control combination for run-time switches (default, the node).
         False prepares only the configured one (with its wheel-angle grid): batch
         replay, which never switches; :meth:`set_controls` then builds on demand.
+    missing_angle : str
+        What a step does when the wheel-angle grid variant it needs is not built yet:
+        ``build`` it there and then (default: results never depend on timing), or use
+        the ``nearest`` grid angle built so far (the node: a real-time stream must not
+        wait seconds for an eigen-decomposition while the background fills the grid).
+        Substitutions are counted in :attr:`grid_substitutions`, the largest angle
+        offset they used in :attr:`grid_substitution_max_deg`; with no angle of the
+        combination built yet, the step builds one.
 
     Notes
     -----
@@ -184,7 +192,17 @@ class Simulator:
     """
 
     def __init__(self, config: ModelConfig, case: str = 'deformed', *,
-                 background: bool = True, switchable: bool = True) -> None:
+                 background: bool = True, switchable: bool = True,
+                 missing_angle: str = 'build') -> None:
+        if missing_angle not in ('build', 'nearest'):
+            raise ParameterError('missing_angle', f"expected 'build' or 'nearest', got "
+                                 f'{missing_angle!r}')
+        self._missing_angle = missing_angle
+        #: Look-ups that used a neighbouring grid angle (``missing_angle='nearest'``):
+        #: one per step, one per regular run of :meth:`run`.
+        self.grid_substitutions = 0
+        #: Largest wheel-angle offset of those substitutions [deg].
+        self.grid_substitution_max_deg = 0.0
         self._config = config
         self._case = case
         values = config.values
@@ -422,20 +440,61 @@ class Simulator:
 
     def _lookup(self, controls: Mapping[str, Any], angle_rad: float) -> Variant:
         combo = self._combo_key(controls)
-        if self._dependent(combo):
-            return self._variant_of(combo + (self._angle_index(angle_rad),))
-        return self._variant_of(combo + (None,))
+        if not self._dependent(combo):
+            return self._variant_of(combo + (None,))
+        index = self._angle_index(angle_rad)
+        if self._missing_angle == 'nearest':
+            with self._lock:
+                hit = self._variants.get(combo + (index,))
+                if hit is None:
+                    hit = self._nearest_built(combo, angle_rad)
+            if hit is not None:
+                if hit.key[4] != index:
+                    self.grid_substitutions += 1
+                    off = abs(math.remainder(angle_rad - hit.angle_rad, 2.0 * math.pi))
+                    self.grid_substitution_max_deg = max(self.grid_substitution_max_deg,
+                                                         math.degrees(off))
+                return hit
+        return self._variant_of(combo + (index,))
+
+    def _nearest_built(self, combo: tuple, angle_rad: float) -> Optional[Variant]:
+        """Return the built grid variant of ``combo`` nearest to ``angle_rad`` (lock held)."""
+        best, best_off = None, math.inf
+        for key, variant in self._variants.items():
+            if key[:4] == combo and key[4] is not None:
+                off = abs(math.remainder(angle_rad - variant.angle_rad, 2.0 * math.pi))
+                if off < best_off:
+                    best, best_off = variant, off
+        return best
+
+    def grid_progress(self, controls: Optional[Mapping[str, Any]] = None) -> Tuple[int, int]:
+        """
+        Return ``(built, total)`` grid angles of a control combination (default: active).
+
+        ``(0, 0)`` for a combination that does not depend on the wheel angle.
+        """
+        merged = dict(self._controls)
+        merged.update(controls or {})
+        combo = self._combo_key(merged)
+        if not self._dependent(combo):
+            return 0, 0
+        with self._lock:
+            built = sum(1 for k in self._variants if k[:4] == combo and k[4] is not None)
+        return built, self.n_angles
 
     def is_ready(self, controls: Mapping[str, Any], wheel_angle: float = 0.0) -> bool:
         """
         Return whether switching to ``controls`` at ``wheel_angle`` [rad] needs no assembly.
 
         ``controls`` holds the run-time parameters (missing ones keep their current
-        values).
+        values). With ``missing_angle='nearest'`` a rotating-tube combination is ready
+        once any angle of its grid is built.
         """
         merged = dict(self._controls)
         merged.update(controls)
         combo = self._combo_key(merged)
+        if self._dependent(combo) and self._missing_angle == 'nearest':
+            return self.grid_progress(merged)[0] > 0
         index = self._angle_index(wheel_angle) if self._dependent(combo) else None
         with self._lock:
             return combo + (index,) in self._variants

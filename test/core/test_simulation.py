@@ -335,6 +335,36 @@ def test_mirror_transform_refuses_a_system_that_is_not_a_reflection(config):
     assert mirror_transform(a, b, (1, 0)) is None
 
 
+def test_nearest_missing_angle_uses_a_built_angle_instead_of_building(config):
+    """
+    missing_angle='nearest': a step never assembles a grid angle while one is built.
+
+    Tubes switched on build the grid angle of the current wheel angle (0); a step at
+    90 deg (grid index 1 of the 90 deg grid) then uses angle 0, counted as a
+    substitution 90 deg off, and equals the step of a simulator held at angle 0
+    (same variant, same state: identical numbers). The default ('build') assembles it.
+    """
+    tubes = {'controls.secondary_cavities.enabled': True}
+    near = Simulator(config, background=False, switchable=False, missing_angle='nearest')
+    near.set_controls(tubes)
+    assert near.is_ready(tubes, wheel_angle=np.pi / 2)
+    assert near.grid_progress() == (1, 4)
+    held = Simulator(config, background=False, switchable=False)
+    held.set_controls(tubes)
+    t = np.arange(200) / FS
+    road = 1e-4 * np.sin(2 * np.pi * 220.0 * t)
+    a = [near.step(t[k], road[k], wheel_angle=np.pi / 2).wrench for k in range(200)]
+    b = [held.step(t[k], road[k], wheel_angle=0.0).wrench for k in range(200)]
+    np.testing.assert_array_equal(np.array(a), np.array(b))
+    assert near.grid_progress() == (1, 4)
+    assert near.grid_substitutions == 200
+    assert near.grid_substitution_max_deg == pytest.approx(90.0)
+    held.step(t[-1] + 1.0 / FS, 0.0, wheel_angle=np.pi / 2)
+    assert held.grid_progress() == (2, 4) and held.grid_substitutions == 0
+    with pytest.raises(ParameterError, match='missing_angle'):
+        Simulator(config, missing_angle='wait')
+
+
 def test_run_rejects_bad_arrays(fresh):
     """Mismatched or non-numeric records raise InputError naming the argument."""
     with pytest.raises(InputError, match='road'):
