@@ -23,13 +23,18 @@ diagnostics only. Topics (relative, so a namespace or a remapping moves them):
     Counters, rejections, gaps, loss of contact, suspected drops, step-time statistics,
     active controls and the preload, every ``diagnostics_period_s``.
 
-The bad-input rules are in docs/node.md.
+The ``road_height`` stream does not go through the executor: a thread of the node's own
+(:class:`RoadLoop`) waits on that one subscription, takes its messages as CDR bytes and
+publishes the wrench as CDR bytes (:mod:`tirecav_ros.conversions`); the executor serves
+everything else (parameter services, timers, the side inputs). The bad-input rules and
+the threading are in docs/node.md.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
 import math
 import sys
 import threading
@@ -42,13 +47,17 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange,
                                 ParameterDescriptor, SetParametersResult)
 import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import (InvalidParameterTypeException,
                               InvalidParameterValueException)
 from rclpy.executors import ExternalShutdownException
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 
 from tirecav_core.errors import InputError, ParameterError, TirecavError
@@ -78,13 +87,23 @@ DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 #: Step statuses of :meth:`tirecav_core.simulation.Simulator.step`.
 STATUSES = ('ok', 'rejected_nonfinite', 'rejected_stamp', 'reset_gap', 'loss_of_contact')
 
+#: A ``road_height`` message whose bytes are not a PointStamped (never reaches the
+#: simulator).
+MALFORMED = 'rejected_malformed'
+
+#: Every status a ``road_height`` message is counted under (``status.<status>``).
+INPUT_STATUSES = STATUSES + (MALFORMED,)
+
 #: Statuses whose sample is not integrated and yields no wrench.
-REJECTED = ('rejected_nonfinite', 'rejected_stamp')
+REJECTED = ('rejected_nonfinite', 'rejected_stamp', MALFORMED)
 
 #: Parameters rclpy declares itself.
 _RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 _LOG_THROTTLE_S = 1.0
+
+#: Longest blocking wait of the road loop before it checks whether to stop [ns].
+ROAD_WAIT_NS = 100_000_000
 
 #: Longest wait for the simulator to assemble the variant of a control change [s]; the
 #: change is applied after it regardless (the simulator then assembles it itself).
@@ -212,7 +231,7 @@ class InputStatistics:
     def __init__(self, max_gap_s: float, window: int = 201,
                  timing_samples: int = 100_000) -> None:
         self.max_gap_ns = conversions.seconds_to_ns(max_gap_s)
-        self.counts: Dict[str, int] = dict.fromkeys(STATUSES, 0)
+        self.counts: Dict[str, int] = dict.fromkeys(INPUT_STATUSES, 0)
         self.received = 0
         self.published = 0
         self.suspected_drops = 0
@@ -276,6 +295,12 @@ class InputStatistics:
             self._interval(stamp_ns - self._last_ns)
         self._last_ns = stamp_ns
 
+    def record_malformed(self, reason: str) -> None:
+        """Account for one ``road_height`` message whose bytes were refused."""
+        self.received += 1
+        self.counts[MALFORMED] += 1
+        self.last_rejection = f'{MALFORMED}: {reason}'
+
     def _interval(self, dt_ns: int) -> None:
         if dt_ns <= 0:
             return
@@ -312,6 +337,126 @@ class InputStatistics:
             self._step_count = 0
             self._step_max_ns = 0
         return out
+
+
+class RoadLoopGroup(CallbackGroup):
+    """
+    Callback group of a subscription that only its :class:`RoadLoop` takes from.
+
+    An executor leaves an entity out of its wait set when the entity's group says it
+    cannot execute it. This group refuses every entity: the subscription, so no executor
+    thread ever takes from it, and its QoS event handlers, which the road loop serves
+    too (rmw_fastrtps wakes every wait set that holds an event of a subscription on each
+    message of that subscription, so an executor holding them would wake once or more per
+    road sample for nothing).
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        """Return False: only the road loop takes from the entities of this group."""
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        """Return False (see :meth:`can_execute`)."""
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        """Nothing to release: the group holds no lock."""
+
+
+class RoadLoop:
+    """
+    A thread that takes every message of one subscription, in order, and handles it.
+
+    It waits on a wait set of its own that holds only that subscription, its QoS event
+    handlers and a guard condition (the same rclpy calls the executor makes, without
+    rebuilding a wait set over every entity of the node per message), takes every queued
+    message after each wake-up and passes it to ``callback`` (bytes for a raw
+    subscription); a ready QoS event (e.g. a publisher with incompatible QoS) goes to the
+    event handler's callback, as the executor would do. It is the only taker of the
+    subscription: create the subscription with a :class:`RoadLoopGroup`.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node that owns the subscription (its context and logger).
+    subscription : rclpy.subscription.Subscription
+        The subscription, created with ``callback_group=RoadLoopGroup()``.
+    callback : callable
+        Called with each message, in the order taken, on the loop's thread.
+    name : str
+        Thread name.
+
+    """
+
+    def __init__(self, node: Node, subscription: Subscription, callback: Any,
+                 name: str) -> None:
+        self._sub = subscription
+        self._callback = callback
+        self._context = node.context
+        self._logger = node.get_logger()
+        self._stop = False
+        self._wake = GuardCondition(None, None, context=node.context)
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._context.on_shutdown(self._on_shutdown)
+
+    def start(self) -> None:
+        """Start taking messages."""
+        self._thread.start()
+
+    def stop(self, timeout: Optional[float] = 5.0) -> None:
+        """Stop the loop after the message in hand; wait up to ``timeout`` [s] for it."""
+        self._on_shutdown()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+        if not self._thread.is_alive():
+            self._wake.destroy()
+
+    def _on_shutdown(self) -> None:
+        self._stop = True
+        try:
+            self._wake.trigger()
+        except Exception:       # destroyed already: the loop is gone
+            pass
+
+    def _run(self) -> None:
+        sub, callback = self._sub, self._callback
+        events = list(sub.event_handlers)
+        try:
+            with ExitStack() as held:
+                for entity in (sub.handle, self._wake.handle, self._context.handle, *events):
+                    held.enter_context(entity)
+                wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, len(events), self._context.handle)
+                while not self._stop:
+                    wait_set.clear_entities()
+                    wait_set.add_subscription(sub.handle)
+                    wait_set.add_guard_condition(self._wake.handle)
+                    for event in events:
+                        event.add_to_wait_set(wait_set)
+                    wait_set.wait(ROAD_WAIT_NS)
+                    for event in events:
+                        if event.is_ready(wait_set):
+                            self._handle_event(event)
+                    while not self._stop:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                        if taken is None:
+                            break
+                        try:
+                            callback(taken[0])
+                        except Exception as exc:
+                            self._logger.error(f'{sub.topic_name}: message not handled: '
+                                               f'{exc!r}', throttle_duration_sec=1.0)
+        except Exception as exc:
+            if not self._stop and self._context.ok():
+                self._logger.error(f'{sub.topic_name}: stopped taking messages: {exc!r}')
+
+    def _handle_event(self, event: Any) -> None:
+        try:
+            taken = event.take_data()
+            if taken:
+                event.callback(taken)
+        except Exception as exc:
+            self._logger.error(f'{self._sub.topic_name}: QoS event not handled: {exc!r}',
+                               throttle_duration_sec=1.0)
 
 
 class SpindleLoadsNode(Node):
@@ -376,20 +521,23 @@ class SpindleLoadsNode(Node):
 
         self._wrench_pub = self.create_publisher(WrenchStamped, 'spindle_wrench',
                                                  stream_qos(depth))
-        self._out = WrenchStamped()             # reused: publish() serializes it at once
-        self._out.header.frame_id = self._frame_id
+        self._wrench_cdr = conversions.WrenchSerializer(self._frame_id)
         self._preload_pub = self.create_publisher(WrenchStamped, 'spindle_preload',
                                                   PRELOAD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                DIAGNOSTICS_QOS)
-        self.create_subscription(PointStamped, 'road_height', self._on_road,
-                                 stream_qos(depth))
+        # Raw: the road loop gets CDR bytes, parsed and answered with struct.
+        self._road_sub = self.create_subscription(
+            PointStamped, 'road_height', self._on_road_cdr, stream_qos(depth),
+            callback_group=RoadLoopGroup(), raw=True)
+        self._road_loop = RoadLoop(self, self._road_sub, self._on_road_cdr, 'tirecav-road')
         self.create_subscription(Vector3Stamped, 'hub_displacement', self._on_hub,
                                  stream_qos(depth))
         self.create_subscription(JointState, 'joint_states', self._on_joint_states,
                                  stream_qos(depth))
         self._publish_preload()
         self.create_timer(values['diagnostics_period_s'], self.publish_diagnostics)
+        self._road_loop.start()
         self.get_logger().info(
             f'model ready in {self.build_time_s:.2f} s; controls '
             f'{self._controls_text()}; preload fz {self._preload[2]:.1f} N')
@@ -511,7 +659,10 @@ class SpindleLoadsNode(Node):
         return self._config
 
     def destroy_node(self) -> None:
-        """Stop the control worker (a running assembly finishes), then destroy the node."""
+        """Stop the road loop and the control worker, then destroy the node."""
+        road_loop = getattr(self, '_road_loop', None)
+        if road_loop is not None:
+            road_loop.stop()
         worker = getattr(self, '_worker', None)
         if worker is not None:
             worker.shutdown(wait=False, cancel_futures=True)
@@ -519,38 +670,53 @@ class SpindleLoadsNode(Node):
 
     # ---------------------------------------------------------------- inputs
 
-    def _on_road(self, msg: PointStamped) -> None:
-        stamp_ns, height = conversions.road_from_msg(msg)
+    def _on_road_cdr(self, data: bytes) -> None:
+        """Handle one serialized ``road_height`` message (the road loop's thread)."""
+        try:
+            sec, nanosec, height = conversions.road_from_cdr(data)
+        except InputError as exc:
+            with self._lock:
+                self.stats.record_malformed(str(exc))
+            self.get_logger().warning(f'road_height message rejected ({MALFORMED}): {exc}',
+                                      throttle_duration_sec=_LOG_THROTTLE_S)
+            return
+        self._on_road(sec, nanosec, height)
+
+    def _on_road(self, sec: int, nanosec: int, height: float) -> None:
+        """Step the simulator with one road sample; publish its wrench unless rejected."""
+        stamp_ns = sec * conversions.NS_PER_S + nanosec
         if self._t0_ns is None:
             self._t0_ns = stamp_ns
         # Time relative to the first sample, from exact integer nanoseconds: an epoch
         # stamp as a double would carry only ~0.2 us resolution.
         t = (stamp_ns - self._t0_ns) / conversions.NS_PER_S
+        # One lock over the whole sample: the diagnostics (executor thread) see every
+        # sample either not yet counted or counted and published.
         with self._lock:
             started = time.perf_counter_ns()
             result = self._sim.step(t, height, hub=self._hub, wheel_angle=self._angle)
             step_ns = time.perf_counter_ns() - started
-        status = result.status
-        self.stats.record(stamp_ns, status, step_ns, result.message)
-        if status in REJECTED:
-            self.get_logger().warning(
-                f'road_height sample at {stamp_ns} ns rejected ({status}): '
-                f'{result.message}', throttle_duration_sec=_LOG_THROTTLE_S)
-            return
-        if status != 'ok':
-            self.get_logger().warning(
-                f'road_height sample at {stamp_ns} ns: {status}: {result.message}',
-                throttle_duration_sec=_LOG_THROTTLE_S)
-        try:
-            out = conversions.fill_wrench_msg(self._out, result.wrench, msg.header.stamp)
-        except InputError as exc:
-            self.stats.counts['rejected_nonfinite'] += 1
-            self.stats.last_rejection = f'non-finite output: {exc}'
-            self.get_logger().error(f'wrench not published: {exc}',
-                                    throttle_duration_sec=_LOG_THROTTLE_S)
-            return
-        self._wrench_pub.publish(out)
-        self.stats.published += 1
+            status = result.status
+            self.stats.record(stamp_ns, status, step_ns, result.message)
+            if status in REJECTED:
+                self.get_logger().warning(
+                    f'road_height sample at {stamp_ns} ns rejected ({status}): '
+                    f'{result.message}', throttle_duration_sec=_LOG_THROTTLE_S)
+                return
+            if status != 'ok':
+                self.get_logger().warning(
+                    f'road_height sample at {stamp_ns} ns: {status}: {result.message}',
+                    throttle_duration_sec=_LOG_THROTTLE_S)
+            try:
+                data = self._wrench_cdr.serialize(result.wrench, sec, nanosec)
+            except InputError as exc:
+                self.stats.counts['rejected_nonfinite'] += 1
+                self.stats.last_rejection = f'non-finite output: {exc}'
+                self.get_logger().error(f'wrench not published: {exc}',
+                                        throttle_duration_sec=_LOG_THROTTLE_S)
+                return
+            self._wrench_pub.publish(data)
+            self.stats.published += 1
 
     def _on_hub(self, msg: Vector3Stamped) -> None:
         z = conversions.hub_from_msg(msg)
@@ -593,33 +759,38 @@ class SpindleLoadsNode(Node):
         lost contact or was suspected dropped since the previous status.
         """
         st = self.stats
-        timing = st.step_summary(reset=True)
-        window = {k: st.counts[k] - self._window_counts.get(k, 0) for k in st.counts}
-        drops = st.suspected_drops - self._window_drops
-        self._window_counts = dict(st.counts)
-        self._window_drops = st.suspected_drops
-        trouble = [f'{window[k]} {k}' for k in STATUSES if k != 'ok' and window[k]]
+        with self._lock:            # the road loop records samples on its own thread
+            timing = st.step_summary(reset=True)
+            counts = dict(st.counts)
+            received, rejected, published = st.received, st.rejected, st.published
+            suspected = st.suspected_drops
+            last_rejection, loc_events = st.last_rejection, st.loss_of_contact_events
+        window = {k: counts[k] - self._window_counts.get(k, 0) for k in counts}
+        drops = suspected - self._window_drops
+        self._window_counts = counts
+        self._window_drops = suspected
+        trouble = [f'{window[k]} {k}' for k in INPUT_STATUSES if k != 'ok' and window[k]]
         if drops:
             trouble.append(f'{drops} suspected drops')
         if trouble:
             level, message = DiagnosticStatus.WARN, ', '.join(trouble)
-        elif st.received == 0:
+        elif received == 0:
             level, message = DiagnosticStatus.OK, 'waiting for road_height'
         else:
             level, message = DiagnosticStatus.OK, 'ok'
         items = [
-            ('inputs_received', st.received),
-            ('inputs_taken', st.taken),
-            ('inputs_rejected', st.rejected),
-            ('outputs_published', st.published),
+            ('inputs_received', received),
+            ('inputs_taken', received - rejected),
+            ('inputs_rejected', rejected),
+            ('outputs_published', published),
         ]
-        items += [(f'status.{k}', st.counts[k]) for k in STATUSES]
+        items += [(f'status.{k}', counts[k]) for k in INPUT_STATUSES]
         items += [
-            ('last_rejection', st.last_rejection),
-            ('gaps', st.counts['reset_gap']),
-            ('loss_of_contact_events', st.loss_of_contact_events),
-            ('loss_of_contact_samples', st.counts['loss_of_contact']),
-            ('suspected_drops', st.suspected_drops),
+            ('last_rejection', last_rejection),
+            ('gaps', counts['reset_gap']),
+            ('loss_of_contact_events', loc_events),
+            ('loss_of_contact_samples', counts['loss_of_contact']),
+            ('suspected_drops', suspected),
             ('median_interval_s', st.median_interval_s),
             ('step_count', timing['count']),
             ('step_us_mean', timing['mean_us']),
