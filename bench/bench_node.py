@@ -11,7 +11,9 @@ publishes each sample to both at the given rate, paced on the monotonic clock, a
 measures the time from its publish call to the receipt of the answer. The node's added
 latency is its p50 minus the relay's p50 in the same run (this machine's scheduler has a
 long latency tail, so only the difference is meaningful). Also measured: CPU use of the
-node process over the stream (from /proc/<pid>/stat, in % of one core), messages lost
+node process over the stream (from /proc/<pid>/stat, in % of one core; split by thread
+from /proc/<pid>/task: the main thread, which runs the rclpy executor, the DDS threads
+and the other threads, i.e. the node's road loop and background workers), messages lost
 (inputs without an answer, and the node's own ``suspected_drops``), and the start-up time
 from process start to its first publication (the latched preload) and to the first
 answered sample.
@@ -69,6 +71,29 @@ def cpu_seconds(pid: int) -> float:
     with open(f'/proc/{pid}/stat', encoding='ascii') as f:
         fields = f.read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def thread_cpu_seconds(pid: int) -> dict:
+    """
+    Return user + system CPU time [s] of the threads of ``pid``, grouped.
+
+    Groups: ``main`` (the thread whose id is the pid: the rclpy executor), ``dds`` (the
+    middleware's threads, named ``dds.*``) and ``other`` (every other thread).
+    """
+    out = {'main': 0.0, 'dds': 0.0, 'other': 0.0}
+    tick = os.sysconf('SC_CLK_TCK')
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            with open(f'/proc/{pid}/task/{tid}/stat', encoding='ascii',
+                      errors='replace') as f:
+                text = f.read()
+        except OSError:                     # the thread ended meanwhile
+            continue
+        name = text[text.index('(') + 1:text.rindex(')')]
+        fields = text.rsplit(')', 1)[1].split()
+        group = 'main' if int(tid) == pid else 'dds' if name.startswith('dds') else 'other'
+        out[group] += (int(fields[11]) + int(fields[12])) / tick
+    return out
 
 
 def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 600.0) -> dict:
@@ -143,6 +168,9 @@ def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 60
                    and pubs['relay'].get_subscription_count()
                    and node.count_publishers('/relay/spindle_wrench')
                    and node.count_publishers('spindle_wrench')):
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    raise RuntimeError(f'{name} exited with status {p.returncode} at start-up')
             if time.monotonic() > deadline:
                 raise RuntimeError('node or relay did not come up within 60 s')
             time.sleep(0.001)
@@ -177,6 +205,7 @@ def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 60
         rng = np.random.default_rng(0)
         z = 1e-3 * rng.standard_normal(n)          # 1 mm rms road [m]
         rcpu0 = cpu_seconds(procs['relay'].pid)
+        threads0 = thread_cpu_seconds(procs['node'].pid)
         cpu0, wall0 = cpu_seconds(procs['node'].pid), time.perf_counter()
         for i in range(n):
             due = wall0 + i * period
@@ -192,6 +221,7 @@ def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 60
                 sent[name][stamp] = time.perf_counter()
                 pubs[name].publish(msg)
         cpu1, wall1 = cpu_seconds(procs['node'].pid), time.perf_counter()
+        threads1 = thread_cpu_seconds(procs['node'].pid)
         rcpu1 = cpu_seconds(procs['relay'].pid)
         end = time.monotonic() + 10.0
         while (len(lat['node']) < n or len(lat['relay']) < n) and time.monotonic() < end:
@@ -223,6 +253,8 @@ def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 60
         'relay_p99_ms': ms(lat['relay'].values(), 99),
         'cpu_percent': 100.0 * (cpu1 - cpu0) / (wall1 - wall0),
         'relay_cpu_percent': 100.0 * (rcpu1 - rcpu0) / (wall1 - wall0),
+        'cpu_percent_by_thread': {k: 100.0 * (threads1[k] - threads0.get(k, 0.0))
+                                  / (wall1 - wall0) for k in threads1},
         'stream_wall_s': wall1 - wall0,
         'drops': drops_node, 'relay_drops': n - len(lat['relay']),
         'suspected_drops': None if suspected is None else int(suspected),
@@ -268,6 +300,9 @@ def main() -> int:
     print(f'  node CPU {r["cpu_percent"]:.1f} % of a core (target < {TARGETS["cpu_percent"]:g} '
           f'%: {"met" if ok["cpu_percent"] else "MISSED"}); relay '
           f'{r["relay_cpu_percent"]:.1f} %')
+    by = r['cpu_percent_by_thread']
+    print(f'  node CPU by thread: main (executor) {by["main"]:.1f} %, other (road loop, '
+          f'workers) {by["other"]:.1f} %, DDS {by["dds"]:.1f} %')
     print(f'  drops {r["drops"]} (relay {r["relay_drops"]}), suspected by the node '
           f'{r["suspected_drops"]} (target 0: {"met" if ok["drops"] else "MISSED"})')
     print(f'  start-up to first publish {r["startup_first_publish_s"]:.2f} s (target < '
