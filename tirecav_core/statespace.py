@@ -52,6 +52,12 @@ BLOCK = 96
 CHUNK_BLOCKS = 2048
 #: Discretizations kept per ModalStateSpace (least recently used are dropped).
 CACHE_SIZE = 256
+#: Default in-band remainder above which a mode beyond the reduction limit stays
+#: (:meth:`ModalStateSpace.reduce`). At 1e-5 the reduced tire (both controls on) differs
+#: from the complete one by 3e-6 of the channel-group scale over 10-500 Hz, within
+#: 0.03 dB / 0.2 degrees down to 40 dB below each channel's peak (1e-3: 5e-4 of the
+#: scale, 2.8 dB / 14 degrees there) for 43 more modes (284 instead of 241).
+BAND_RTOL = 1e-5
 #: |lambda dt| above which a mode is integrated by the trapezoidal rule (f > fs / 4).
 STIFF = np.pi / 2.0
 #: |lambda dt| below which the hold integrals use their Taylor series.
@@ -294,7 +300,7 @@ class ModalStateSpace:
         return y, s
 
     def reduce(self, fmax_hz: float, rtol: float = 0.0,
-               band_rtol: float = 1e-3) -> 'ModalStateSpace':
+               band_rtol: float = BAND_RTOL) -> 'ModalStateSpace':
         """
         Keep the modes up to ``fmax_hz``; move the static part of the others into D.
 

@@ -8,7 +8,7 @@ from tirecav_core.assembly import Builder
 from tirecav_core.errors import InputError, TirecavError
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
-from tirecav_core.statespace import continuous, ModalStateSpace
+from tirecav_core.statespace import BAND_RTOL, continuous, ModalStateSpace
 
 FS = 10000.0                     # sampling rate of the node [Hz]
 BAND = np.linspace(10.0, 500.0, 491)
@@ -343,15 +343,15 @@ def test_real_model_reduction_error(default_model, default_modal, controlled_mod
     """
     Reduction to reduction.fmax_hz with static correction: small error in 10-500 Hz.
 
-    Measured 4.6e-4 (default) and 4.9e-4 (both controls) of the channel-group scale; the
-    bound 1e-3 is the band_rtol that decides which modes above fmax stay. The DC gain is
-    exact to rounding.
+    Measured 3.5e-6 (default) and 3.0e-6 (both controls) of the channel-group scale; the
+    bound is BAND_RTOL (1e-5), the in-band remainder that decides which modes above fmax
+    stay. The DC gain is exact to rounding.
     """
     fmax = default_model.config.values['reduction.fmax_hz']
     for modal in (default_modal, controlled_modal):
         red = modal.reduce(fmax)
         assert red.n_modes < modal.n_modes
-        assert rel_error(red.frf(BAND), modal.frf(BAND)) < 1e-3
+        assert rel_error(red.frf(BAND), modal.frf(BAND)) < BAND_RTOL
         dc = modal.dc_gain()
         assert np.max(np.abs(red.dc_gain() - dc)) < 1e-9 * np.max(np.abs(dc))
 
