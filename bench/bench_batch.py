@@ -2,7 +2,8 @@
 Batch simulation speed: blocked modal simulation against scipy.signal.dlsim.
 
 The default tire (deformed, both controls on, wheel angle 0) is reduced as the
-Simulator reduces it, discretized by FOH at 10 kHz and driven by a band-limited road.
+Simulator reduces it, discretized with the Simulator's hold at 10 kHz and driven by a
+band-limited road.
 Printed: seconds of simulated road per second of compute for the blocked simulation and
 for ``scipy.signal.dlsim`` on the same discrete system (real block-diagonal form), their
 ratio, the agreement of the two outputs and the per-sample ``step`` time.
@@ -62,7 +63,7 @@ def main() -> int:
 
     from tirecav_core.model import build_model
     from tirecav_core.parameters import ModelConfig
-    from tirecav_core.simulation import SILENT_RTOL
+    from tirecav_core.simulation import HOLD, SILENT_RTOL
     from tirecav_core.statespace import ModalStateSpace
     warnings.simplefilter('ignore')
     cfg = ModelConfig.default().replace(controls__secondary_cavities__enabled=True,
@@ -73,13 +74,13 @@ def main() -> int:
     full = ModalStateSpace.from_system(model.system)
     modal_s = time.perf_counter() - start - built
     red = full.reduce(cfg.values['reduction.fmax_hz'], rtol=SILENT_RTOL)
-    disc = red.discretize(1.0 / FS)
+    disc = red.discretize(1.0 / FS, HOLD)
     print(f'machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, '
           f'python {platform.python_version()}, numpy {np.__version__}, BLAS threads '
           f'{args.blas_threads}')
     print(f'model: {model.system.n_states} coordinates, build {built:.2f} s, modal form '
           f'{modal_s:.2f} s; reduced to {red.n_modes} modes ({disc.n_observable} with an '
-          f'output) below {cfg.values["reduction.fmax_hz"]:g} Hz; fs {FS:g} Hz')
+          f'output) below {cfg.values["reduction.fmax_hz"]:g} Hz; fs {FS:g} Hz, {HOLD} hold')
 
     n_long = int(args.seconds * FS)
     u_long = np.column_stack([road(n_long), np.zeros(n_long)])
@@ -107,9 +108,10 @@ def main() -> int:
     q = q0.copy()
     n_step = 20000
     start = time.perf_counter()
-    for k in range(1, n_step):
-        q, _ = disc.step(q, u_long[k - 1], u_long[k])
-    per_step = (time.perf_counter() - start) / (n_step - 1)
+    H = disc.n_hold
+    for k in range(H - 1, n_step):
+        q, _ = disc.step(q, *u_long[k - H + 1:k + 1])
+    per_step = (time.perf_counter() - start) / (n_step - H + 1)
     print(f'per-sample step: {per_step * 1e6:.1f} us')
     return 0
 

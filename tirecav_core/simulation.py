@@ -3,7 +3,7 @@ The stepping engine shared by the node and by batch replay.
 
 A :class:`Simulator` holds the reduced modal state-space (``statespace.py``) of every
 control variant the node may switch to, and integrates road samples with the exact
-first-order-hold discretization of each interval. :meth:`Simulator.step` takes one
+cubic-hold discretization of each interval. :meth:`Simulator.step` takes one
 sample (the node); :meth:`Simulator.run` takes a record and gives the same numbers,
 vectorised over runs of regularly spaced samples.
 
@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 
 from tirecav_core.errors import InputError, ParameterError, TirecavError
 from tirecav_core.parameters import ModelConfig, REGISTRY
-from tirecav_core.statespace import ModalStateSpace
+from tirecav_core.statespace import HOLD_SAMPLES, ModalStateSpace
 
 #: The run-time parameters the simulator switches between.
 RUNTIME_CONTROLS = ('cavity.enabled', 'controls.secondary_cavities.enabled',
@@ -61,6 +61,11 @@ OK, REJECTED_NONFINITE, REJECTED_STAMP, RESET_GAP, LOSS_OF_CONTACT = range(5)
 SILENT_RTOL = 1e-6
 #: Resolution of the sample intervals [s] (ROS stamps count nanoseconds).
 NS = 1e-9
+#: Input hold of the time integration (``ModalStateSpace.discretize``): the causal
+#: Lagrange cubic through the last four samples (``docs/time-domain.md``, section 5).
+HOLD = 'cubic'
+#: Input samples before the previous one that the hold weighs.
+N_HISTORY = HOLD_SAMPLES[HOLD] - 2
 
 
 @dataclass(frozen=True)
@@ -575,6 +580,11 @@ class Simulator:
         self._q: Optional[NDArray] = None
         self._u: Optional[NDArray] = None
         self._du: Optional[NDArray] = None
+        # the N_HISTORY inputs before the previous one (oldest first) and the intervals
+        # [ns] ending at each of them and at the previous one (None: at rest before a
+        # start, taken equal to the next interval)
+        self._uh: Tuple[NDArray, ...] = ()
+        self._dh: Tuple[Optional[int], ...] = ()
         self._y = np.zeros(len(self._variant.modal.output_names))
 
     def _inputs(self, road: float, hub: float) -> Tuple[NDArray, int, str]:
@@ -643,14 +653,25 @@ class Simulator:
             q = modal.equilibrium(u)
             y = modal.output(q, u)
             self._du = np.zeros_like(u)
+            self._uh = (u,) * N_HISTORY
+            self._dh = (None,) * N_HISTORY
         else:
-            dt = dt_ns * NS
-            disc = modal.discretize(dt)
-            q = disc.phi * self._q + disc.beta0 @ self._u + disc.beta1 @ u
-            y = disc.output(q, u)
-            self._du = (u - self._u) / dt
+            disc = self._discretize(modal, dt_ns)
+            q, y = disc.step(self._q, *self._uh, self._u, u)
+            self._du = disc.slope[-1] * u + disc.slope[-2] * self._u
+            for k, uk in enumerate(self._uh):
+                self._du = self._du + disc.slope[k] * uk
+            self._uh = (self._uh + (self._u,))[1:]
+            self._dh = (self._dh + (dt_ns,))[1:]
         self._t, self._q, self._u, self._y = t, q, u, y
         return StepResult(y.copy(), STATUSES[code], msg)
+
+    def _discretize(self, modal: ModalStateSpace, dt_ns: int):
+        """Return the discretization of the interval ``dt_ns`` after the held history."""
+        previous = tuple(dt_ns if d is None else d for d in self._dh)
+        if all(d == dt_ns for d in previous):
+            return modal.discretize(dt_ns * NS, HOLD)
+        return modal.discretize(dt_ns * NS, HOLD, previous=tuple(d * NS for d in previous))
 
     def run(self, t: NDArray, road: NDArray, hub: Optional[NDArray] = None,
             wheel_angle: Optional[NDArray] = None) -> BatchResult:
@@ -693,7 +714,9 @@ class Simulator:
                 n += 1
                 continue
             dt_ns = int(round((t[n] - self._t) / NS))
-            if dt_ns <= 0 or dt_ns * NS > self.max_gap_s:
+            if (dt_ns <= 0 or dt_ns * NS > self.max_gap_s
+                    or any(d is not None and d != dt_ns for d in self._dh)):
+                # (a block also needs the hold's earlier intervals equal to its own)
                 self._record(n, self.step(t[n], road[n], hub[n], angle[n]), wrench,
                              status, events)
                 n += 1
@@ -735,8 +758,7 @@ class Simulator:
         """Simulate the regular run ``n:end`` in one batch."""
         self._switch(self._lookup(self._controls, float(angle[n])))
         modal = self._variant.modal
-        dt = dt_ns * NS
-        disc = modal.discretize(dt)
+        disc = modal.discretize(dt_ns * NS, HOLD)
         u = np.column_stack([road[n:end], hub[n:end]])
         code = np.zeros(end - n, dtype=np.int8)
         if self._h_bar is not None:
@@ -749,13 +771,17 @@ class Simulator:
                     events.append((n + int(k), STATUSES[c], msg))
         # the first row is the previous accepted sample (state and input known)
         uu = np.vstack([self._u[None], u])
-        y, q = disc.simulate(uu, q0=self._q, return_state=True)
+        hist = np.array(self._uh).reshape(N_HISTORY, uu.shape[1])
+        y, q = disc.simulate(uu, q0=self._q, return_state=True, history=hist)
         wrench[n:end] = y[1:]
         status[n:end] = code
         self._t = float(t[end - 1])
         self._last_angle = float(angle[end - 1])
         self._q = q
-        self._du = (uu[-1] - uu[-2]) / dt
+        window = np.vstack([hist, uu])[-disc.n_hold:]
+        self._du = disc.slope @ window
+        self._uh = tuple(r.copy() for r in window[1:-1])
+        self._dh = (dt_ns,) * N_HISTORY
         self._u = uu[-1].copy()
         self._y = y[-1].copy()
 

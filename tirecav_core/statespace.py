@@ -27,17 +27,20 @@ and per pair (the member with Im lambda > 0), and ``s = Re(V diag(w) q)`` with w
 ``w = 2`` for a pair and 1 for a real mode. Every mode is an independent scalar complex
 equation ``q_k' = lambda_k q_k + b_k u`` and ``y = Re(c diag(w) q) + D u``.
 
-Discretization is exact per mode (first-order or zero-order hold of the input); a
-discrete system simulates long records with blocked matrix products
-(:meth:`DiscreteModal.simulate`) and single samples with :meth:`DiscreteModal.step`.
+Discretization is exact per mode for an input interpolated between samples: a cubic
+hold (the Lagrange cubic through the last four samples, causal), a first-order hold
+(linear between the last two) or a zero-order hold; a discrete system simulates long
+records with blocked matrix products (:meth:`DiscreteModal.simulate`) and single samples
+with :meth:`DiscreteModal.step`.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
+import math
 import threading
-from typing import Optional, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -133,6 +136,65 @@ def _hold_integrals(lam: NDArray, dt: float) -> Tuple[NDArray, NDArray, NDArray]
     phi2 = np.where(small, 0.5 + x / 6.0 + x * x / 24.0 + x ** 3 / 120.0,
                     (em1 - xs) / (xs * xs))
     return phi, dt * phi1, dt * phi2
+
+
+#: Input samples one interval of each hold weighs (oldest first, the last is the new one).
+HOLD_SAMPLES = {'zoh': 2, 'foh': 2, 'cubic': 4}
+#: Terms of the phi_k power series (|lam dt| <= pi / 2: the last term is below 1e-24).
+_PHI_TERMS = 32
+
+
+def _phi_functions(x: NDArray, k_max: int) -> List[NDArray]:
+    """Return ``[phi_1(x), ..., phi_kmax(x)]``, ``phi_k(x) = sum_m x^m / (m + k)!``."""
+    out = []
+    for k in range(1, k_max + 1):
+        term = np.full(x.shape, 1.0 / math.factorial(k), dtype=complex)
+        acc = term.copy()
+        for m in range(1, _PHI_TERMS):
+            term = term * x / (m + k)
+            acc = acc + term
+        out.append(acc)
+    return out
+
+
+def lagrange_nodes(dt: float, previous: Sequence[float] = ()) -> NDArray:
+    """
+    Return the hold's sample instants relative to the interval start, in units of ``dt``.
+
+    ``previous`` are the earlier intervals [s], oldest first (for the cubic hold: the
+    two before the current one); the nodes are ``t_{n-3}, t_{n-2}, t_{n-1}, t_n`` for
+    ``previous = (t_{n-2} - t_{n-3}, t_{n-1} - t_{n-2})`` and ``dt = t_n - t_{n-1}``.
+    """
+    back = np.cumsum(np.asarray(previous, dtype=float)[::-1])[::-1] if len(previous) else []
+    return np.concatenate([-np.asarray(back) / dt, [0.0, 1.0]])
+
+
+def lagrange_weights(lam: NDArray, dt: float, nodes: NDArray) -> Tuple[NDArray, NDArray]:
+    """
+    Weights of a Lagrange hold: ``int_0^dt exp(lam (dt - s)) l_p(s / dt) ds``, and slopes.
+
+    ``l_p`` is the Lagrange basis polynomial of ``nodes`` (units of dt, the interval is
+    [0, 1]); with ``int_0^dt exp(lam (dt - s)) (s / dt)^j ds = dt j! phi_(j+1)(lam dt)``
+    the weight of sample p is ``dt sum_j a_jp j! phi_(j+1)(lam dt)`` for
+    ``l_p(sigma) = sum_j a_jp sigma^j``. Power series of phi_k: valid for
+    ``|lam dt| <= pi / 2`` (:data:`STIFF`; stiffer modes take the trapezoidal rule).
+
+    Returns
+    -------
+    weights : ndarray, complex, shape (P, m)
+        Per sample p (oldest first) and mode.
+    slope : ndarray, shape (P,)
+        ``d/dt`` of the interpolant at the new sample per unit of sample p [1/s].
+
+    """
+    nodes = np.asarray(nodes, dtype=float)
+    P = nodes.size
+    coef = np.linalg.inv(np.vander(nodes, P, increasing=True))      # a[j, p]
+    phis = _phi_functions(lam * dt, P)
+    integrals = np.array([dt * math.factorial(j) * phis[j] for j in range(P)])
+    weights = coef.T @ integrals
+    slope = np.array([sum(j * coef[j, p] for j in range(1, P)) for p in range(P)]) / dt
+    return weights, slope
 
 
 @dataclass(frozen=True)
@@ -450,66 +512,92 @@ class ModalStateSpace:
         q = self.W @ s
         return np.where(self.lam.imag == 0.0, q.real, q)
 
-    def discretize(self, dt: float, method: str = 'foh') -> 'DiscreteModal':
+    def discretize(self, dt: float, method: str = 'foh',
+                   previous: Sequence[float] = ()) -> 'DiscreteModal':
         """
         Exact discretization of every mode for the sample interval ``dt``.
 
-        ``foh`` (default) interpolates the input linearly between samples (exact for
-        piecewise-linear inputs, no half-sample delay); ``zoh`` holds it constant. The
-        result is cached by ``(dt, method)``, so irregular stamps that repeat cost one
+        ``cubic`` interpolates the input on each interval with the Lagrange cubic through
+        the last four samples (causal: the new sample and the three before it); ``foh``
+        linearly between the last two (exact for piecewise-linear inputs, no
+        half-sample delay); ``zoh`` holds it constant. The state at the samples is the
+        exact response to the interpolated input. Against a sampled sine the hold's
+        error is that of the interpolation: ``1 - sinc^2(f / fs)``, about
+        ``(omega dt)^2 / 12``, for the first-order hold (a droop of the dynamic part,
+        0.8 % at 500 Hz and 10 kHz), about ``0.026 (omega dt)^4`` for the cubic one. The
+        result is cached by ``(dt, method, previous)``, so intervals that repeat cost one
         dictionary look-up.
 
         Modes with ``|lam| dt > pi / 2`` (natural frequency above a quarter of the
         sampling rate, far above the band of a road signal) are integrated with the
-        trapezoidal rule under ``foh`` instead: such a mode is quasi-static in the band,
-        and when it carries an input-acceleration path (the stiff pseudo-modes of the
-        mass-like residual) the exact response to a piecewise-linear input is dominated
-        by the impulses of its second derivative at the samples, an image error of
-        about ``(f_mode / fs)^2`` of the mode's contribution. The trapezoidal rule maps
-        the imaginary axis onto the unit circle: no phase error and a magnitude error
-        of ``(omega dt)^2 / 12`` for in-band frequencies (Franklin, Powell and Workman,
-        sec. 6.3.1).
+        trapezoidal rule under ``foh`` and ``cubic`` instead: such a mode is quasi-static
+        in the band, and when it carries an input-acceleration path (the stiff
+        pseudo-modes of the mass-like residual) the exact response to a piecewise-linear
+        input is dominated by the impulses of its second derivative at the samples, an
+        image error of about ``(f_mode / fs)^2`` of the mode's contribution. The
+        trapezoidal rule maps the imaginary axis onto the unit circle: no phase error
+        and a magnitude error of ``(omega dt)^2 / 12`` for in-band frequencies
+        (Franklin, Powell and Workman, sec. 6.3.1).
 
         Parameters
         ----------
         dt : float
             Sample interval [s], > 0 and finite.
         method : str
-            ``foh`` or ``zoh``.
+            ``cubic``, ``foh`` or ``zoh``.
+        previous : sequence of float
+            ``cubic`` only: the two intervals before this one [s], oldest first (default:
+            both equal to ``dt``).
 
         """
-        if method not in ('foh', 'zoh'):
-            raise TirecavError(f"discretize: method must be 'foh' or 'zoh', got {method!r}")
+        if method not in HOLD_SAMPLES:
+            names = ', '.join(HOLD_SAMPLES)
+            raise TirecavError(f'discretize: method must be one of {names}, got {method!r}')
         dt = float(dt)
         if not (np.isfinite(dt) and dt > 0.0):
             raise InputError(f'discretize: dt must be a positive finite time [s], got {dt!r}')
-        key = (dt, method)
+        previous = tuple(float(d) for d in previous)
+        n_prev = HOLD_SAMPLES[method] - 2
+        if previous and (len(previous) != n_prev
+                         or not all(np.isfinite(d) and d > 0.0 for d in previous)):
+            raise InputError(f'discretize: previous must be {n_prev} positive intervals [s] '
+                             f'for the {method} hold, got {previous!r}')
+        if previous and all(d == dt for d in previous):
+            previous = ()
+        key = (dt, method, previous)
         with self._lock:
             hit = self._cache.get(key)
             if hit is not None:
                 self._cache.move_to_end(key)
                 return hit
-        phi, g0, g1 = _hold_integrals(self.lam, dt)
-        if method == 'foh':
-            beta0 = (g0 - g1)[:, None] * self.b
-            beta1 = g1[:, None] * self.b
-            stiff = np.abs(self.lam) * dt > STIFF
-            if np.any(stiff):
-                # trapezoidal rule (Tustin) for modes above fs / 4: see the docstring
-                lt = self.lam[stiff] * dt / 2.0
-                phi[stiff] = (1.0 + lt) / (1.0 - lt)
-                w = (dt / 2.0) / (1.0 - lt)
-                beta0[stiff] = w[:, None] * self.b[stiff]
-                beta1[stiff] = w[:, None] * self.b[stiff]
+        stiff = np.abs(self.lam) * dt > STIFF
+        if method == 'zoh':
+            phi, g0, _ = _hold_integrals(self.lam, dt)
+            weights = np.array([g0, np.zeros_like(g0)])
+            slope = np.zeros(2)
+        elif method == 'foh':
+            phi, g0, g1 = _hold_integrals(self.lam, dt)
+            weights = np.array([g0 - g1, g1])
+            slope = np.array([-1.0, 1.0]) / dt
         else:
-            beta0 = g0[:, None] * self.b
-            beta1 = np.zeros_like(self.b)
+            phi = np.exp(self.lam * dt)
+            nodes = lagrange_nodes(dt, previous or (dt,) * n_prev)
+            weights, slope = lagrange_weights(np.where(stiff, 0.0, self.lam), dt, nodes)
+        weights = np.asarray(weights, dtype=complex)
+        if method != 'zoh' and np.any(stiff):
+            # trapezoidal rule (Tustin) for modes above fs / 4: see the docstring
+            lt = self.lam[stiff] * dt / 2.0
+            phi[stiff] = (1.0 + lt) / (1.0 - lt)
+            w = (dt / 2.0) / (1.0 - lt)
+            weights[:, stiff] = 0.0
+            weights[-2, stiff] = w
+            weights[-1, stiff] = w
+        beta = weights[:, :, None] * self.b[None, :, :]
         real = self.lam.imag == 0.0
-        for arr in (beta0, beta1):
-            arr[real] = arr[real].real
+        beta[:, real] = beta[:, real].real
         phi = np.where(real, phi.real, phi)
-        disc = DiscreteModal(dt=dt, method=method, lam=self.lam, phi=phi, beta0=beta0,
-                             beta1=beta1, cw=self.c * self.weight, D=self.D)
+        disc = DiscreteModal(dt=dt, method=method, lam=self.lam, phi=phi, beta=beta,
+                             cw=self.c * self.weight, D=self.D, slope=slope)
         with self._lock:
             self._cache[key] = disc
             while len(self._cache) > CACHE_SIZE:
@@ -522,24 +610,29 @@ class DiscreteModal:
     """
     Exactly discretized modal system.
 
-    ``q[n] = phi q[n-1] + beta0 u[n-1] + beta1 u[n]`` (per mode),
-    ``y[n] = Re(cw q[n]) + D u[n]``; q is the continuous modal state at the sample
-    instants, so states carry over between discretizations of different ``dt``.
+    ``q[n] = phi q[n-1] + sum_p beta[p] u[n - P + 1 + p]`` (per mode; P input samples,
+    oldest first: 2 for the first-order and zero-order holds, ``u[n-1], u[n]``; 4 for the
+    cubic hold, ``u[n-3] .. u[n]``), ``y[n] = Re(cw q[n]) + D u[n]``; q is the continuous
+    modal state at the sample instants, so states carry over between discretizations of
+    different ``dt``.
 
     Attributes
     ----------
     dt : float
         Sample interval [s].
     method : str
-        ``foh`` or ``zoh``.
+        ``cubic``, ``foh`` or ``zoh``.
     lam, phi : ndarray, complex, shape (m,)
         Continuous eigenvalues [1/s] and ``exp(lam dt)``.
-    beta0, beta1 : ndarray, complex, shape (m, n_in)
-        Input weights of the start and end samples of an interval.
+    beta : ndarray, complex, shape (P, m, n_in)
+        Input weights of the samples of an interval, oldest first.
     cw : ndarray, complex, shape (n_out, m)
         Output matrix with the pair weights folded in.
     D : ndarray, shape (n_out, n_in)
         Feed-through.
+    slope : ndarray, shape (P,)
+        Time derivative of the interpolated input at the new sample per unit of each
+        sample [1/s] (for the state map of a control switch).
 
     """
 
@@ -547,11 +640,26 @@ class DiscreteModal:
     method: str
     lam: NDArray
     phi: NDArray
-    beta0: NDArray
-    beta1: NDArray
+    beta: NDArray
     cw: NDArray
     D: NDArray
+    slope: NDArray
     _blocked: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def n_hold(self) -> int:
+        """Return the number of input samples one interval weighs (P)."""
+        return self.beta.shape[0]
+
+    @property
+    def beta0(self) -> NDArray:
+        """Return the weight of the previous sample ``u[n-1]``."""
+        return self.beta[-2]
+
+    @property
+    def beta1(self) -> NDArray:
+        """Return the weight of the new sample ``u[n]``."""
+        return self.beta[-1]
 
     @property
     def n_inputs(self) -> int:
@@ -572,7 +680,7 @@ class DiscreteModal:
     def equilibrium(self, u: NDArray) -> NDArray:
         """Return the modal state at rest under the constant input ``u``."""
         u = np.asarray(u, dtype=float).reshape(-1)
-        b_sum = (self.beta0 + self.beta1) @ u
+        b_sum = self.beta.sum(axis=0) @ u
         # Fixed point of the recursion: q = b_sum / (1 - phi), identical to -b u / lam.
         return b_sum / (1.0 - self.phi)
 
@@ -580,7 +688,7 @@ class DiscreteModal:
         """Return ``y = Re(cw q) + D u``."""
         return (self.cw @ q).real + self.D @ u
 
-    def step(self, q: NDArray, u_prev: NDArray, u: NDArray) -> Tuple[NDArray, NDArray]:
+    def step(self, q: NDArray, *u: NDArray) -> Tuple[NDArray, NDArray]:
         """
         Advance one interval.
 
@@ -588,8 +696,9 @@ class DiscreteModal:
         ----------
         q : ndarray, complex, shape (m,)
             Modal state at the previous sample.
-        u_prev, u : ndarray, shape (n_in,)
-            Inputs at the previous and at the new sample.
+        *u : ndarray, shape (n_in,)
+            The P input samples of the interval, oldest first, the new one last
+            (``u_prev, u`` for the first-order hold).
 
         Returns
         -------
@@ -599,15 +708,20 @@ class DiscreteModal:
             Output at the new sample.
 
         """
-        q_new = self.phi * q + self.beta0 @ u_prev + self.beta1 @ u
-        return q_new, (self.cw @ q_new).real + self.D @ u
+        if len(u) != self.n_hold:
+            raise InputError(f'step: the {self.method} hold takes {self.n_hold} input '
+                             f'samples, got {len(u)}')
+        q_new = self.phi * q
+        for beta, uk in zip(self.beta, u):
+            q_new = q_new + beta @ uk
+        return q_new, (self.cw @ q_new).real + self.D @ u[-1]
 
     def frf(self, freq_hz: NDArray) -> NDArray:
         """
         Frequency response of the discrete system at ``z = exp(i omega dt)``.
 
-        ``H(z) = sum_k 1/2 [cw_k (beta0_k + beta1_k z) / (z - phi_k) + conj] + D``
-        (the hold's input transfer is in ``beta0 + beta1 z``).
+        ``H(z) = sum_k 1/2 [cw_k (sum_p beta_pk z^(p - P + 2)) / (z - phi_k) + conj] + D``
+        (the hold's input transfer is in the sum over the samples p).
 
         Returns
         -------
@@ -616,8 +730,9 @@ class DiscreteModal:
         """
         z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(freq_hz, dtype=float)) * self.dt)
         zz = z[:, None, None]
-        num = self.beta0[None] + self.beta1[None] * zz
-        numc = np.conj(self.beta0)[None] + np.conj(self.beta1)[None] * zz
+        P = self.n_hold
+        num = sum(self.beta[p][None] * zz ** (p - P + 2) for p in range(P))
+        numc = sum(np.conj(self.beta[p])[None] * zz ** (p - P + 2) for p in range(P))
         r = num / (zz - self.phi[None, :, None])
         rc = numc / (zz - np.conj(self.phi)[None, :, None])
         out = 0.5 * (np.einsum('ok,fka->foa', self.cw, r)
@@ -628,69 +743,99 @@ class DiscreteModal:
         """
         Real discrete state-space ``(Ad, Bd, Cd, Dd)`` of the same system.
 
-        State ``xi = q - beta1 u`` (so no input of the new sample enters the state), one
-        real state per real mode, ``[Re xi, Im xi]`` per pair; for ``scipy.signal.dlsim``
-        with ``dt``. Use :meth:`real_state` for its initial state.
+        State: ``xi = q - beta[-1] u`` (so no input of the new sample enters it), one
+        real state per real mode and ``[Re xi, Im xi]`` per pair, followed for a hold of
+        P > 2 samples by the P - 2 previous inputs ``u[n-1], u[n-2], ...`` (each
+        ``n_in`` states); for ``scipy.signal.dlsim`` with ``dt``. Use
+        :meth:`real_state` for its initial state.
         """
         real = self.lam.imag == 0.0
         sizes = np.where(real, 1, 2)
-        ns = int(np.sum(sizes))
+        nm = int(np.sum(sizes))
         n_in = self.n_inputs
-        G = self.phi[:, None] * self.beta1 + self.beta0
+        P = self.n_hold
+        nd = (P - 2) * n_in
+        ns = nm + nd
+        # xi[n+1] = phi xi[n] + (phi beta[-1] + beta[-2]) u[n] + sum_{d>=1} beta[-2-d] u[n-d]
+        G = [self.phi[:, None] * self.beta[-1] + self.beta[-2]]
+        G += [self.beta[-2 - d] for d in range(1, P - 1)]
         Ad = np.zeros((ns, ns))
         Bd = np.zeros((ns, n_in))
         Cd = np.zeros((self.cw.shape[0], ns))
         i = 0
         for k in range(self.phi.size):
             a, bb = self.phi[k].real, self.phi[k].imag
+            rows = [i] if real[k] else [i, i + 1]
             if real[k]:
                 Ad[i, i] = a
-                Bd[i] = G[k].real
                 Cd[:, i] = self.cw[:, k].real
-                i += 1
             else:
                 Ad[i:i + 2, i:i + 2] = [[a, -bb], [bb, a]]
-                Bd[i] = G[k].real
-                Bd[i + 1] = G[k].imag
                 Cd[:, i] = self.cw[:, k].real
                 Cd[:, i + 1] = -self.cw[:, k].imag
-                i += 2
-        Dd = self.D + (self.cw @ self.beta1).real
+            parts = [np.real, np.imag][:len(rows)]
+            for r, part in zip(rows, parts):
+                Bd[r] = part(G[0][k])
+                for d in range(1, P - 1):
+                    cols = slice(nm + (d - 1) * n_in, nm + d * n_in)
+                    Ad[r, cols] = part(G[d][k])
+            i += len(rows)
+        if nd:
+            Bd[nm:nm + n_in] = np.eye(n_in)
+            for d in range(1, P - 2):
+                Ad[nm + d * n_in:nm + (d + 1) * n_in,
+                   nm + (d - 1) * n_in:nm + d * n_in] = np.eye(n_in)
+        Dd = self.D + (self.cw @ self.beta[-1]).real
         return Ad, Bd, Cd, Dd
 
-    def real_state(self, q: NDArray, u: NDArray) -> NDArray:
-        """Return the state of :meth:`to_real` for the modal state ``q`` at input ``u``."""
-        xi = q - self.beta1 @ np.asarray(u, dtype=float).reshape(-1)
+    def real_state(self, q: NDArray, u: NDArray, history: Sequence[NDArray] = ()
+                   ) -> NDArray:
+        """
+        Return the state of :meth:`to_real` for the modal state ``q`` at input ``u``.
+
+        ``history`` are the P - 2 inputs before ``u``, oldest first (default: ``u``
+        repeated, the input at rest before the first sample).
+        """
+        u = np.asarray(u, dtype=float).reshape(-1)
+        xi = q - self.beta[-1] @ u
         real = self.lam.imag == 0.0
         parts = []
         for k in range(xi.size):
             parts.append([xi[k].real] if real[k] else [xi[k].real, xi[k].imag])
+        hist = list(history) if len(history) else [u] * (self.n_hold - 2)
+        parts += [np.asarray(h, dtype=float).reshape(-1) for h in hist[::-1]]
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def _block_matrices(self, L: int) -> Tuple[NDArray, NDArray, NDArray, NDArray]:
         """
         Return the matrices of the blocked simulation for blocks of ``L`` samples.
 
-        For a block with start state ``Q`` and input window ``u[0..L]`` (L + 1 samples,
-        the first shared with the previous block), the outputs at samples 1..L are
+        For a block with start state ``Q`` and input window of ``L + P - 1`` samples (the
+        P - 2 before the block's start sample, the start sample, shared with the previous
+        block, and the L new ones), the outputs at samples 1..L are
         ``[Re Q, Im Q] @ P + window @ T`` and the end state is ``phi^L Q + window @ E``.
+        Step j (1..L) weighs window samples ``j - 1 .. j + P - 2`` with ``beta[0..P-1]``.
         """
         hit = self._blocked.get(L)
         if hit is not None:
             return hit
         m = self.phi.size
         n_in = self.n_inputs
+        H = self.n_hold
+        nw = L + H - 1
         j = np.arange(L + 1)
         # powers by the exponential, not repeated products: phi^j = exp(j log phi)
         pw = np.exp(np.outer(j, np.log(self.phi.astype(complex))))   # (L+1, m)
         pw[:, self.lam.imag == 0.0] = pw[:, self.lam.imag == 0.0].real
-        # end state: E[i] = phi^(L-i) beta1 [i >= 1] + phi^(L-1-i) beta0 [i <= L-1]
-        E = np.zeros((L + 1, m, n_in), dtype=complex)
-        E[1:] += pw[L - j[1:]][:, :, None] * self.beta1[None]
-        E[:-1] += pw[L - 1 - j[:-1]][:, :, None] * self.beta0[None]
-        E = E.transpose(0, 2, 1).reshape((L + 1) * n_in, m)
+        # end state: E[i] = sum over steps jj and samples p with jj - 1 + p = i of
+        # phi^(L - jj) beta[p]
+        E = np.zeros((nw, m, n_in), dtype=complex)
+        steps = np.arange(1, L + 1)
+        for p in range(H):
+            E[steps - 1 + p] += pw[L - steps][:, :, None] * self.beta[p][None]
+        E = E.transpose(0, 2, 1).reshape(nw * n_in, m)
         # interleaved [re, im] columns: the product viewed as complex is the end state
-        Er = np.empty(((L + 1) * n_in, 2 * m))
+        Er = np.empty((nw * n_in, 2 * m))
         Er[:, 0::2] = E.real
         Er[:, 1::2] = E.imag
         # free response at samples 1..L of the observable modes on the active outputs:
@@ -700,32 +845,28 @@ class DiscreteModal:
         n_act = act.size
         cw = self.cw[act]
         cwp = cw[None, :, :k_obs] * pw[1:, None, :k_obs]           # (L, n_act, k_obs)
-        P = np.empty((2 * k_obs, L * n_act))
-        P[0::2] = cwp.real.transpose(2, 0, 1).reshape(k_obs, L * n_act)
-        P[1::2] = -cwp.imag.transpose(2, 0, 1).reshape(k_obs, L * n_act)
-        # forced response: Markov parameters h1[d] = Re(cw phi^d beta1), h0 likewise
-        h1 = np.einsum('ok,dk,ka->doa', cw, pw[:L], self.beta1).real
-        h0 = np.einsum('ok,dk,ka->doa', cw, pw[:L], self.beta0).real
-        D = self.D[act]
-        T = np.zeros((L + 1, n_in, L, n_act))
-        for jj in range(1, L + 1):
-            for i in range(0, jj + 1):
-                blk = np.zeros((n_act, n_in))
-                if i >= 1:
-                    blk += h1[jj - i]
-                if i <= jj - 1:
-                    blk += h0[jj - 1 - i]
-                if i == jj:
-                    blk += D
-                T[i, :, jj - 1, :] = blk.T
-        T = T.reshape((L + 1) * n_in, L * n_act)
+        Pm = np.empty((2 * k_obs, L * n_act))
+        Pm[0::2] = cwp.real.transpose(2, 0, 1).reshape(k_obs, L * n_act)
+        Pm[1::2] = -cwp.imag.transpose(2, 0, 1).reshape(k_obs, L * n_act)
+        # forced response: Markov parameters h[p][d] = Re(cw phi^d beta[p])
+        h = [np.einsum('ok,dk,ka->doa', cw, pw[:L], self.beta[p]).real for p in range(H)]
+        T = np.zeros((nw, n_in, L, n_act))
+        # output of step jj (column jj - 1) gets h[p][d] from step jj - d at window
+        # sample jj - d - 1 + p, for d = 0 .. jj - 1
+        for d in range(L):
+            jj = np.arange(d + 1, L + 1)
+            for p in range(H):
+                T[jj - d - 1 + p, :, jj - 1, :] += h[p][d].T[None]
+        T[np.arange(1, L + 1) + H - 2, :, np.arange(L), :] += self.D[act].T[None]
+        T = T.reshape(nw * n_in, L * n_act)
         phiL = pw[L]
-        out = (Er, P, T, phiL)
+        out = (Er, Pm, T, phiL)
         self._blocked[L] = out
         return out
 
     def simulate(self, u: NDArray, q0: Optional[NDArray] = None,
-                 return_state: bool = False, block: int = BLOCK):
+                 return_state: bool = False, block: int = BLOCK,
+                 history: Optional[NDArray] = None):
         """
         Simulate a regularly sampled input record.
 
@@ -739,6 +880,9 @@ class DiscreteModal:
             Also return the modal state at the last sample.
         block : int
             Samples per block (tuning only; results agree to rounding).
+        history : ndarray, shape (P - 2, n_in), optional
+            Inputs at the P - 2 samples before ``u[0]``, oldest first (cubic hold;
+            default ``u[0]`` repeated, the input at rest before the record).
 
         Returns
         -------
@@ -771,18 +915,23 @@ class DiscreteModal:
         y = np.empty((N, n_out))
         if N == 0:
             return (y, q0) if return_state else y
+        n_hist = self.n_hold - 2
+        if history is None:
+            history = np.repeat(u[:1], n_hist, axis=0)
+        history = np.asarray(history, dtype=float).reshape(n_hist, n_in)
+        ue = np.ascontiguousarray(np.vstack([history, u]))    # sample n is ue[n + n_hist]
         q = self.equilibrium(u[0]) if q0 is None else np.asarray(q0, dtype=complex).copy()
         y[0] = self.output(q, u[0])
         L = int(block)
         n_blocks = (N - 1) // L
         m = self.phi.size
+        nw = L + self.n_hold - 1
         if n_blocks > 0:
-            Er, P, T, phiL = self._block_matrices(L)
+            Er, Pm, T, phiL = self._block_matrices(L)
             k_obs = self.n_observable
             act = self.active_outputs
             rest = np.setdiff1d(np.arange(n_out), act)
-            uc = np.ascontiguousarray(u)
-            row = uc.strides[0]
+            row = ue.strides[0]
             if not return_state:
                 # modes without an output only matter for the final state
                 m = k_obs
@@ -793,8 +942,8 @@ class DiscreteModal:
                 nb = min(CHUNK_BLOCKS, n_blocks - b0)
                 start = b0 * L
                 win = np.lib.stride_tricks.as_strided(
-                    uc[start:], shape=(nb, L + 1, n_in), strides=(L * row, row, uc.strides[1]),
-                    writeable=False).reshape(nb, (L + 1) * n_in)
+                    ue[start:], shape=(nb, nw, n_in), strides=(L * row, row, ue.strides[1]),
+                    writeable=False).reshape(nb, nw * n_in)
                 Rc = (win @ Er).view(complex)
                 # block-start states: Q[0] = q, Q[b + 1] = phi^L Q[b] + Rc[b] (per mode)
                 # (a loop over blocks, vectorised over modes, is much faster here than
@@ -803,16 +952,17 @@ class DiscreteModal:
                 for k in range(nb):
                     Q[k] = q
                     q = phiL * q + Rc[k]
-                Y = Q[:, :k_obs].view(float) @ P
+                Y = Q[:, :k_obs].view(float) @ Pm
                 Y += win @ T
                 Y = Y.reshape(nb * L, act.size)
                 rows = slice(start + 1, start + 1 + nb * L)
                 for i, o in enumerate(act):
                     y[rows, o] = Y[:, i]
                 if rest.size:
-                    y[rows, rest] = uc[rows] @ self.D[rest].T
+                    y[rows, rest] = u[rows] @ self.D[rest].T
         if not return_state and n_blocks > 0 and N > 1 + n_blocks * L:
             q = np.concatenate([q, np.zeros(self.phi.size - q.size, dtype=complex)])
+        H = self.n_hold
         for n in range(1 + n_blocks * L, N):
-            q, y[n] = self.step(q, u[n - 1], u[n])
+            q, y[n] = self.step(q, *ue[n + n_hist - H + 1:n + n_hist + 1])
         return (y, q) if return_state else y

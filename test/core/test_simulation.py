@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from tirecav_core.errors import InputError, ParameterError
-from tirecav_core.parameters import ModelConfig
 from tirecav_core.model import build_model
+from tirecav_core.parameters import ModelConfig
 from tirecav_core.simulation import (map_state, mirror_partners, mirror_transform,
                                      SILENT_RTOL, Simulator, STATUSES)
 from tirecav_core.statespace import ModalStateSpace
@@ -282,8 +282,8 @@ def test_mirror_partners_reflect_the_mouths():
         assert pairs[m][0] == k
     assert [k for k, (m, _) in pairs.items() if m == k] == [9, 21]
     assert mirror_partners([0.0, 7.0], 24) == {}
-    assert mirror_partners([0.0], 4) == {0: (0, (0,)), 1: (3, (0,)), 2: (2, (0,)),
-                                          3: (1, (0,))}
+    single = {0: (0, (0,)), 1: (3, (0,)), 2: (2, (0,)), 3: (1, (0,))}
+    assert mirror_partners([0.0], 4) == single
 
 
 def test_mirrored_grid_variants_equal_direct_builds(config, sim):

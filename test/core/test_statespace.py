@@ -8,6 +8,7 @@ from tirecav_core.assembly import Builder
 from tirecav_core.errors import InputError, TirecavError
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
+from tirecav_core.simulation import HOLD
 from tirecav_core.statespace import BAND_RTOL, continuous, ModalStateSpace
 
 FS = 10000.0                     # sampling rate of the node [Hz]
@@ -205,41 +206,93 @@ def test_zoh_half_sample_delay():
 
 
 @pytest.mark.parametrize('seed', [0, 1], ids=['seed0', 'seed1'])
-def test_discrete_frf_within_tolerance_synthetic(seed):
-    """The FOH-discretized FRF stays within 0.2 dB / 2 deg of the continuous one."""
+@pytest.mark.parametrize('method', ['foh', 'cubic'])
+def test_discrete_frf_within_tolerance_synthetic(seed, method):
+    """The discretized FRF stays within 0.2 dB / 2 deg of the continuous one."""
     modal = ModalStateSpace.from_system(synthetic(seed))
-    d_db, d_deg = db_deg(modal.discretize(1.0 / FS).frf(BAND), modal.frf(BAND))
+    d_db, d_deg = db_deg(modal.discretize(1.0 / FS, method).frf(BAND), modal.frf(BAND))
     assert d_db < 0.2 and d_deg < 2.0
 
 
-def test_simulate_equals_step_and_dlsim():
+@pytest.mark.parametrize('method', ['foh', 'cubic'])
+def test_simulate_equals_step_and_dlsim(method):
     """
     The blocked batch simulation equals the per-sample step and scipy.signal.dlsim.
 
     Same discrete system, three evaluation orders: differences are rounding, bounded by
-    1e-12 of the output scale (1e-9 required against dlsim).
+    1e-12 of the output scale (1e-9 required against dlsim). The record starts from
+    rest with a history of earlier inputs (the cubic hold weighs two of them).
     """
     modal = ModalStateSpace.from_system(synthetic(6, stiff_hz=3000.0))
-    disc = modal.discretize(1.0 / FS)
+    disc = modal.discretize(1.0 / FS, method)
     assert np.any(np.abs(modal.lam) / FS > np.pi / 2)
     rng = np.random.default_rng(7)
     n = 5000
-    u = np.cumsum(rng.normal(size=(n, 2)), axis=0) * 1e-5
-    y = disc.simulate(u)
+    n_hist = disc.n_hold - 2
+    ue = np.cumsum(rng.normal(size=(n + n_hist, 2)), axis=0) * 1e-5
+    hist, u = ue[:n_hist], ue[n_hist:]
+    y = disc.simulate(u, history=hist)
     q = disc.equilibrium(u[0])
     ys = [disc.output(q, u[0])]
     for k in range(1, n):
-        q, yk = disc.step(q, u[k - 1], u[k])
+        q, yk = disc.step(q, *ue[k - 1:k + n_hist + 1])
         ys.append(yk)
     ys = np.array(ys)
     scale = np.abs(ys).max()
     assert np.max(np.abs(y - ys)) < 1e-12 * scale
     Ad, Bd, Cd, Dd = disc.to_real()
-    x0 = disc.real_state(disc.equilibrium(u[0]), u[0])
+    x0 = disc.real_state(disc.equilibrium(u[0]), u[0], history=hist)
     _, yl, _ = signal.dlsim((Ad, Bd, Cd, Dd, 1.0 / FS), u, x0=x0)
     assert np.max(np.abs(y - yl)) < 1e-9 * scale
     # block size is a tuning knob only
-    assert np.max(np.abs(disc.simulate(u, block=17) - y)) < 1e-12 * scale
+    assert np.max(np.abs(disc.simulate(u, block=17, history=hist) - y)) < 1e-12 * scale
+
+
+@pytest.mark.parametrize('irregular', [False, True], ids=['regular', 'irregular'])
+def test_cubic_hold_exact_for_cubic_inputs(irregular):
+    """
+    The cubic hold integrates a cubic input exactly, on any spacing of the samples.
+
+    Per mode ``q' = lam q + b u(t)`` with ``u`` a cubic polynomial: ``q(t) = r(t) +
+    (q(0) - r(0)) exp(lam t)`` with the particular solution ``r = -sum_k b u^(k) /
+    lam^(k+1)``, k = 0..3 (substitution: r' - lam r = b u). The hold interpolates the
+    last four samples with the one cubic through them, which is ``u`` itself, so the
+    discrete states equal the closed form at every sample to rounding (1e-12 of the
+    state scale), for stamps 1/FS apart and for stamps jittered by up to 40 %. The
+    first-order hold, exact only for linear inputs, is off by far more.
+    """
+    modal = ModalStateSpace.from_system(synthetic(2))
+    assert np.all(np.abs(modal.lam) / FS <= np.pi / 2)
+    rng = np.random.default_rng(11)
+    n = 400
+    steps = np.full(n + 2, 1.0 / FS)
+    if irregular:
+        steps *= rng.uniform(0.6, 1.4, n + 2)
+    t = np.concatenate([[0.0], np.cumsum(steps)]) - steps[0] - steps[1]   # t[2] = 0
+    c = np.array([[1e-4, -3e-5], [2e-1, 5e-2], [-4e2, 1e2], [3e5, -2e5]])  # u = sum c_j t^j
+    u = np.stack([sum(c[j] * tt ** j for j in range(4)) for tt in t])
+    derivs = [c[1] + 2 * c[2] * t[:, None] + 3 * c[3] * t[:, None] ** 2,
+              2 * c[2] + 6 * c[3] * t[:, None], np.broadcast_to(6 * c[3], u.shape)]
+    lam = modal.lam[:, None]
+    r = -sum((np.stack([u] + derivs)[k] @ modal.b.T).T / lam ** (k + 1) for k in range(4))
+    q0 = np.zeros(modal.n_modes, dtype=complex)
+    exact = r + (q0 - r[:, 2])[:, None] * np.exp(modal.lam[:, None] * (t[None, :] - t[2]))
+    errors = {}
+    for method in ('cubic', 'foh'):
+        q = q0.copy()
+        worst = 0.0
+        for k in range(3, t.size):
+            h = t[k] - t[k - 1]
+            if method == 'cubic':
+                disc = modal.discretize(h, 'cubic', previous=(t[k - 2] - t[k - 3],
+                                                              t[k - 1] - t[k - 2]))
+                q, _ = disc.step(q, *u[k - 3:k + 1])
+            else:
+                q, _ = modal.discretize(h, 'foh').step(q, u[k - 1], u[k])
+            worst = max(worst, np.max(np.abs(q - exact[:, k])))
+        errors[method] = worst / np.max(np.abs(exact))
+    assert errors['cubic'] < 1e-12
+    assert errors['foh'] > 1e3 * errors['cubic']
 
 
 def test_equilibrium_start_has_no_transient():
@@ -308,22 +361,23 @@ def test_real_model_modal_frf_equals_frequency_domain(default_model, controlled_
 
 def test_real_model_discrete_frf_within_tolerance(controlled_model, controlled_modal):
     """
-    FOH at 10 kHz: within 0.2 dB and 2 deg of the continuous FRF over 10-500 Hz.
+    The node's discrete model at 10 kHz: within 0.2 dB and 2 deg of the engine, 10-500 Hz.
 
     Both sides use the viscous equivalent (the continuous side is the complete modal
     FRF, equal to the frequency-domain engine by the test above); the discrete side is
-    the reduced model the node runs. The FOH error is the linear-interpolation droop
-    1 - sinc^2(f / fs) (0.8 % at 500 Hz) of the dynamic part, with no delay. dB and
-    degrees are judged on every channel above 1e-3 of its group's scale, wherever the
-    response is within
-    20 dB of the channel's peak; near deep antiresonances a ratio is ill-posed, so
-    there the complex error is bounded by the droop law instead: at most
-    1.1 (1 - sinc^2(0.05)) of the group scale.
+    the reduced model with the Simulator's hold (cubic; the trapezoidal rule above
+    fs / 4). dB and degrees are judged on every channel above 1e-3 of its group's scale,
+    wherever the response is within 40 dB of the channel's peak (measured: 0.12 dB and
+    1.1 deg, ``bench/discrete_accuracy.py``); deeper in antiresonances a ratio is
+    ill-posed, and there the complex error is bounded by the first-order hold's droop
+    law instead: at most 1.1 (1 - sinc^2(0.05)) of the group scale (the cubic hold's own
+    interpolation error is 30 times smaller; what remains is the trapezoidal rule on the
+    stiff pseudo-modes).
     """
     cfg = controlled_model.config
     modal = controlled_modal.reduce(cfg.values['reduction.fmax_hz'])
     H = controlled_modal.frf(BAND)
-    Hd = modal.discretize(1.0 / FS).frf(BAND)
+    Hd = modal.discretize(1.0 / FS, HOLD).frf(BAND)
     assert rel_error(Hd, H) < 1.1 * (1.0 - np.sinc(500.0 / FS) ** 2)
     sc = np.abs(H).max(axis=0)
     group = np.zeros_like(sc)
@@ -331,8 +385,8 @@ def test_real_model_discrete_frf_within_tolerance(controlled_model, controlled_m
     group[3:] = sc[3:].max(axis=0)
     checked = 0
     for o, a in zip(*np.nonzero(sc > 1e-3 * group)):
-        near_peak = np.abs(H[:, o, a]) >= 0.1 * sc[o, a]
-        ratio = Hd[near_peak, o, a] / H[near_peak, o, a]
+        judged = np.abs(H[:, o, a]) >= 0.01 * sc[o, a]
+        ratio = Hd[judged, o, a] / H[judged, o, a]
         assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 0.2, (o, a)
         assert np.max(np.abs(np.degrees(np.angle(ratio)))) < 2.0, (o, a)
         checked += 1
@@ -364,15 +418,16 @@ def test_real_model_steady_state_sine(controlled_model, controlled_modal):
     between 150 and 300 Hz (the cavity resonance region). The simulation starts from
     rest and runs 8 time constants 1 / (zeta w) of the slowest mode that carries output
     near that frequency, after which its transient is below e^-8 = 3e-4; the amplitude
-    is then fitted by least squares over 40 periods. Tolerance 0.5 %: FOH droop
-    1 - sinc^2(f / fs) below 0.3 % and the residual transient 0.03 %.
+    is then fitted by least squares over 40 periods, with the Simulator's hold.
+    Tolerance 0.5 %: the first-order hold's droop 1 - sinc^2(f / fs), below 0.3 %, bounds
+    the cubic hold's error too, and the residual transient is 0.03 %.
     """
     cfg = controlled_model.config
     modal = controlled_modal.reduce(cfg.values['reduction.fmax_hz'], rtol=1e-9)
     f = np.linspace(150.0, 300.0, 301)
     H = modal.frf(f)[:, 2, 0]
     f0 = float(f[np.argmax(np.abs(H))])
-    disc = modal.discretize(1.0 / FS)
+    disc = modal.discretize(1.0 / FS, HOLD)
     share = np.abs(disc.cw[2] * modal.b[:, 0]) / np.abs(1j * 2 * np.pi * f0 - modal.lam)
     relevant = share > 1e-3 * share.max()
     tau = 1.0 / np.min(-modal.lam.real[relevant])
