@@ -316,8 +316,9 @@ def test_sine_response_matches_frf(ros, start_process):
     with the free responses of the poles that have not decayed by then (the default
     cavity mode has a time constant of about a second) as nuisance terms. Expected: the
     frequency-domain solution of the viscous-equivalent assembled system, the system the
-    time domain integrates. Tolerance 2 %: the first-order-hold discretization at 5 kHz
-    accounts for 0.7 % at the cavity peak (0.2 % at 10 kHz: it falls as 1/fs^2).
+    time domain integrates. Tolerance 2 %: the discretization (cubic hold) at 5 kHz
+    accounts for 0.02 % at 150 Hz, 0.01 % at the cavity peak and 0.26 % at 300 Hz
+    (``bench/discrete_accuracy.py``), the fit of 0.6 s of response for less.
     """
     overrides = [a for k, v in PHYSICS.items() for a in ('-p', f'{k}:={v}')]
     start_process(node_argv('--params-file', CONFIG, *overrides))
