@@ -18,6 +18,11 @@ and the other threads, i.e. the node's road loop and background workers), messag
 from process start to its first publication (the latched preload) and to the first
 answered sample.
 
+With ``--stages`` the node runs with per-stage sums of thread CPU time (``time.thread_time``
+around each stage of the road path: parse, simulator step, statistics, serialization,
+publish; and the road loop thread's total, i.e. waiting and taking included), printed
+per sample at the end; the wrappers add about 1 us per stage.
+
 Targets: added p50 latency < 0.3 ms, CPU < 30 % of a core, zero drops, start-up < 5 s.
 DDS stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) in a domain of its
 own (``ROS_DOMAIN_ID`` if set, else derived from the process id).
@@ -66,6 +71,68 @@ def relay_main() -> int:
     return 0
 
 
+#: The stages timed by ``--stages``: (label, module, owner, attribute).
+STAGES = (
+    ('callback total (parse + sample)', 'tirecav_ros.spindle_loads_node', 'SpindleLoadsNode',
+     '_on_road_cdr'),
+    ('  road_from_cdr (parse)', 'tirecav_ros.conversions', None, 'road_from_cdr'),
+    ('  sample (lock, step, statistics, serialize, publish)', 'tirecav_ros.spindle_loads_node',
+     'SpindleLoadsNode', '_on_road'),
+    ('    Simulator.step', 'tirecav_core.simulation', 'Simulator', 'step'),
+    ('    InputStatistics.record', 'tirecav_ros.spindle_loads_node', 'InputStatistics',
+     'record'),
+    ('    WrenchSerializer.serialize', 'tirecav_ros.conversions', 'WrenchSerializer',
+     'serialize'),
+    ('    Publisher.publish', 'rclpy.publisher', 'Publisher', 'publish'),
+)
+
+
+def staged_node_main(out_path: str, ros_args: list) -> int:
+    """Run the node with per-stage thread-CPU sums; write them to ``out_path`` (JSON)."""
+    import functools
+    import importlib
+    import threading
+
+    from tirecav_ros import spindle_loads_node
+    sums = {label: [0, 0] for label, *_ in STAGES}
+    loop_cpu = [0]
+
+    def timed(label, f):
+        @functools.wraps(f)
+        def g(*args, **kwargs):
+            t = time.thread_time_ns()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                entry = sums[label]
+                entry[0] += time.thread_time_ns() - t
+                entry[1] += 1
+        return g
+    for label, module, owner, name in STAGES:
+        target = importlib.import_module(module)
+        if owner is not None:
+            target = getattr(target, owner)
+        setattr(target, name, timed(label, getattr(target, name)))
+    run_loop = spindle_loads_node.RoadLoop._run
+
+    def run(self):
+        try:
+            run_loop(self)
+        finally:
+            loop_cpu[0] = time.thread_time_ns()
+    spindle_loads_node.RoadLoop._run = run
+    try:
+        return spindle_loads_node.main(ros_args)
+    finally:
+        for t in threading.enumerate():       # the road loop has ended in destroy_node
+            if t.name == 'tirecav-road':
+                t.join(timeout=5.0)
+        n = max(1, sums[STAGES[0][0]][1])
+        with open(out_path, 'w', encoding='utf-8') as f:
+            json.dump({'samples': n, 'road_loop_total_us': loop_cpu[0] / n / 1e3,
+                       'stages_us': {k: v[0] / n / 1e3 for k, v in sums.items()}}, f)
+
+
 def cpu_seconds(pid: int) -> float:
     """Return user + system CPU time of process ``pid`` [s] (Linux /proc)."""
     with open(f'/proc/{pid}/stat', encoding='ascii') as f:
@@ -96,7 +163,8 @@ def thread_cpu_seconds(pid: int) -> dict:
     return out
 
 
-def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 600.0) -> dict:
+def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 600.0,
+        stages: bool = False) -> dict:
     """Run the benchmark; return the figures."""
     import rclpy
     from rclpy.context import Context
@@ -153,9 +221,11 @@ def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 60
 
     spinner.start()
     start = time.perf_counter()
+    stages_path = os.path.join(os.environ['ROS_HOME'], f'bench_node_stages_{os.getpid()}.json')
+    node_cmd = ([sys.executable, os.path.abspath(__file__), '--staged-node', stages_path]
+                if stages else [sys.executable, '-m', 'tirecav_ros.spindle_loads_node'])
     procs = {
-        'node': subprocess.Popen([sys.executable, '-m', 'tirecav_ros.spindle_loads_node',
-                                  '--ros-args', '--params-file', CONFIG,
+        'node': subprocess.Popen([*node_cmd, '--ros-args', '--params-file', CONFIG,
                                   '-p', 'diagnostics_period_s:=0.5',
                                   *[a for p in params for a in ('-p', p)]],
                                  env=env, cwd=REPO),
@@ -262,6 +332,10 @@ def run(duration_s: float, rate_hz: float, params=(), settle_timeout: float = 60
         'startup_first_answer_s': startup_answer,
         'background_assembly_wait_s': settle_s, 'node_params': list(params),
     }
+    if stages:
+        with open(stages_path, encoding='utf-8') as f:
+            out['stages'] = json.load(f)
+        os.remove(stages_path)
     out['added_p50_ms'] = out['node_p50_ms'] - out['relay_p50_ms']
     out['added_p99_ms'] = out['node_p99_ms'] - out['relay_p99_ms']
     return out
@@ -277,11 +351,17 @@ def main() -> int:
                         help='longest wait for the background variant assembly [s] (0: none)')
     parser.add_argument('-p', '--param', dest='params', action='append', default=[],
                         metavar='NAME:=VALUE', help='node parameter override (repeatable)')
+    parser.add_argument('--stages', action='store_true',
+                        help='time the stages of the road path in the node (thread CPU)')
     parser.add_argument('--relay', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--staged-node', help=argparse.SUPPRESS)
+    if '--staged-node' in sys.argv:
+        i = sys.argv.index('--staged-node')
+        return staged_node_main(sys.argv[i + 1], sys.argv[i + 2:])
     args = parser.parse_args()
     if args.relay:
         return relay_main()
-    r = run(args.duration, args.rate, args.params, args.settle_timeout)
+    r = run(args.duration, args.rate, args.params, args.settle_timeout, args.stages)
     ok = {
         'added_p50_ms': r['added_p50_ms'] < TARGETS['added_p50_ms'],
         'cpu_percent': r['cpu_percent'] < TARGETS['cpu_percent'],
@@ -308,6 +388,12 @@ def main() -> int:
     print(f'  start-up to first publish {r["startup_first_publish_s"]:.2f} s (target < '
           f'{TARGETS["startup_s"]:g} s: {"met" if ok["startup_s"] else "MISSED"}), to first '
           f'answered sample {r["startup_first_answer_s"]:.2f} s')
+    if 'stages' in r:
+        st = r['stages']
+        print(f'  road loop thread CPU per sample {st["road_loop_total_us"]:.1f} us '
+              f'(over {st["samples"]} samples; waiting and taking included):')
+        for label, us in st['stages_us'].items():
+            print(f'    {us:7.1f} us  {label}')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as f:
             json.dump(r, f, indent=1)
