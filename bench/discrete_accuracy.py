@@ -2,8 +2,9 @@
 Accuracy of the node's discrete model against the frequency-domain engine, by depth.
 
 Run ``.venv/bin/python bench/discrete_accuracy.py [--fs 10000] [--band 500]``. Default
-tire, deformed, both controls on, 10 Hz to ``--band``, viscous equivalent on both sides. For every channel above
-1e-3 of its group's scale (forces, moments) the largest dB and degree errors are printed
+tire, deformed, both controls on, 10 Hz to ``--band``, viscous equivalent on both sides.
+For every channel above 1e-3 of its group's scale (forces, moments) the largest dB and
+degree errors are printed
 per band of depth below that channel's peak (0 to -20 dB, -20 to -40, -40 to -60, below),
 split into:
 
@@ -92,7 +93,7 @@ def peak_table() -> None:
     f_cav = float(scan[np.argmax(np.abs(complete.frf(scan)[:, fz, 0]))])
     freqs = [60.0, 150.0, f_cav, 300.0]
     exact = np.abs(complete.frf(freqs)[:, fz, 0])
-    print(f'\ndefault tire, |fz / road| of the node\'s model against the engine [%], '
+    print('\ndefault tire, |fz / road| of the model the node runs against the engine [%], '
           f'cavity peak {f_cav:.1f} Hz')
     print('| fs | hold | ' + ' | '.join(f'{x:.1f} Hz' for x in freqs) + ' |')
     print('|---|---|' + '---|' * len(freqs))
