@@ -232,7 +232,10 @@ class Simulator:
             'controls.acoustic_damping.loss_factor': config.acoustic_damping.loss_factor,
         }
         self._h_bar = config.contact.static_depth if case == 'deformed' else None
+        self._turning = self._dependent(self._combo_key(self._controls))
         self._mirror = mirror_partners(config.secondary_cavities.angles_deg, self.n_angles)
+        # (id of a modal system, interval [ns]) -> (that system, its regular discretization)
+        self._regular: Dict[tuple, tuple] = {}
         self.mirrored: List[tuple] = []
         self._last_angle = 0.0
         self._prepare(config.acoustic_damping.loss_factor, all_combinations=True)
@@ -555,6 +558,7 @@ class Simulator:
         if new['controls.acoustic_damping.enabled']:
             self.prepare_loss_factor(new['controls.acoustic_damping.loss_factor'])
         self._controls = new
+        self._turning = self._dependent(self._combo_key(new))
         target = self._lookup(new, self._last_angle)   # built now if not ready yet
         if self._t is None:
             self._variant = target
@@ -569,7 +573,7 @@ class Simulator:
             self._variant = target
             return
         if self._t is not None:
-            self._q = map_state(old.modal, target.modal, self._q, self._u, self._du)
+            self._q = map_state(old.modal, target.modal, self._q, self._u, self._slope_now())
         self._variant = target
 
     # ------------------------------------------------------------------ stepping
@@ -579,7 +583,10 @@ class Simulator:
         self._t: Optional[float] = None
         self._q: Optional[NDArray] = None
         self._u: Optional[NDArray] = None
-        self._du: Optional[NDArray] = None
+        # the input's time derivative at the last sample is slope @ window (computed when a
+        # switch needs it): the hold's slope weights and the samples of the last interval
+        self._slope: Optional[NDArray] = None
+        self._window: Tuple[NDArray, ...] = ()
         # the N_HISTORY inputs before the previous one (oldest first) and the intervals
         # [ns] ending at each of them and at the previous one (None: at rest before a
         # start, taken equal to the next interval)
@@ -640,8 +647,10 @@ class Simulator:
         if self._pending is not None:
             controls, self._pending = self._pending, None
             self._switch(self._lookup(controls, angle))
-        else:
+        elif self._turning:
             self._switch(self._lookup(self._controls, angle))
+        # (otherwise the variant in use is the one of the controls: set_controls or the
+        # pending switch above put it there)
         modal = self._variant.modal
         if dt_ns is not None and dt_ns * NS > self.max_gap_s:
             gap = (f'interval {dt_ns * NS:.6g} s > max_gap_s {self.max_gap_s:g} s: state '
@@ -652,26 +661,37 @@ class Simulator:
         if dt_ns is None:
             q = modal.equilibrium(u)
             y = modal.output(q, u)
-            self._du = np.zeros_like(u)
+            self._slope, self._window = None, ()
             self._uh = (u,) * N_HISTORY
             self._dh = (None,) * N_HISTORY
         else:
             disc = self._discretize(modal, dt_ns)
-            q, y = disc.step(self._q, *self._uh, self._u, u)
-            self._du = disc.slope[-1] * u + disc.slope[-2] * self._u
-            for k, uk in enumerate(self._uh):
-                self._du = self._du + disc.slope[k] * uk
-            self._uh = (self._uh + (self._u,))[1:]
+            window = self._uh + (self._u, u)
+            q, y = disc.step(self._q, *window)
+            self._slope, self._window = disc.slope, window
+            self._uh = window[1:-1]
             self._dh = (self._dh + (dt_ns,))[1:]
         self._t, self._q, self._u, self._y = t, q, u, y
         return StepResult(y.copy(), STATUSES[code], msg)
 
     def _discretize(self, modal: ModalStateSpace, dt_ns: int):
         """Return the discretization of the interval ``dt_ns`` after the held history."""
+        if all(d is None or d == dt_ns for d in self._dh):
+            key = (id(modal), dt_ns)
+            hit = self._regular.get(key)
+            if hit is None or hit[0] is not modal:
+                if len(self._regular) > 64:
+                    self._regular.clear()
+                hit = self._regular[key] = (modal, modal.discretize(dt_ns * NS, HOLD))
+            return hit[1]
         previous = tuple(dt_ns if d is None else d for d in self._dh)
-        if all(d == dt_ns for d in previous):
-            return modal.discretize(dt_ns * NS, HOLD)
         return modal.discretize(dt_ns * NS, HOLD, previous=tuple(d * NS for d in previous))
+
+    def _slope_now(self) -> NDArray:
+        """Return the time derivative of the held input at the last sample [1/s]."""
+        if self._slope is None:
+            return np.zeros_like(self._u)
+        return sum(w * uk for w, uk in zip(self._slope, self._window))
 
     def run(self, t: NDArray, road: NDArray, hub: Optional[NDArray] = None,
             wheel_angle: Optional[NDArray] = None) -> BatchResult:
@@ -778,9 +798,9 @@ class Simulator:
         self._t = float(t[end - 1])
         self._last_angle = float(angle[end - 1])
         self._q = q
-        window = np.vstack([hist, uu])[-disc.n_hold:]
-        self._du = disc.slope @ window
-        self._uh = tuple(r.copy() for r in window[1:-1])
+        window = tuple(r.copy() for r in np.vstack([hist, uu])[-disc.n_hold:])
+        self._slope, self._window = disc.slope, window
+        self._uh = window[1:-1]
         self._dh = (dt_ns,) * N_HISTORY
         self._u = uu[-1].copy()
         self._y = y[-1].copy()

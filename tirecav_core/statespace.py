@@ -646,6 +646,12 @@ class DiscreteModal:
     slope: NDArray
     _blocked: dict = field(default_factory=dict, repr=False, compare=False)
 
+    def __post_init__(self) -> None:
+        # the P input weights side by side, so that a step is one product with the
+        # stacked samples of the interval
+        flat = np.ascontiguousarray(self.beta.transpose(1, 0, 2).reshape(self.beta.shape[1], -1))
+        object.__setattr__(self, '_beta_flat', flat)
+
     @property
     def n_hold(self) -> int:
         """Return the number of input samples one interval weighs (P)."""
@@ -711,9 +717,7 @@ class DiscreteModal:
         if len(u) != self.n_hold:
             raise InputError(f'step: the {self.method} hold takes {self.n_hold} input '
                              f'samples, got {len(u)}')
-        q_new = self.phi * q
-        for beta, uk in zip(self.beta, u):
-            q_new = q_new + beta @ uk
+        q_new = self.phi * q + self._beta_flat @ np.concatenate(u)
         return q_new, (self.cw @ q_new).real + self.D @ u[-1]
 
     def frf(self, freq_hz: NDArray) -> NDArray:
