@@ -503,6 +503,7 @@ class SpindleLoadsNode(Node):
         self.stats = InputStatistics(values['max_gap_s'])
         self._window_counts = dict(self.stats.counts)
         self._window_drops = 0
+        self._window_substitutions = 0
         self._hub = 0.0
         self._angle = 0.0
         self._t0_ns: Optional[int] = None
@@ -512,7 +513,9 @@ class SpindleLoadsNode(Node):
 
         from tirecav_core.simulation import Simulator
         started = time.perf_counter()
-        self._sim = Simulator(config, case='deformed')
+        # A real-time stream never waits for a grid eigen-decomposition: while the
+        # background fills the rotating-tube grid, a step uses the nearest angle built.
+        self._sim = Simulator(config, case='deformed', missing_angle='nearest')
         self.build_time_s = time.perf_counter() - started
         self._preload = np.asarray(self._sim.preload, dtype=float)
         self._requested = dict(self._sim.controls)
@@ -769,9 +772,16 @@ class SpindleLoadsNode(Node):
         drops = suspected - self._window_drops
         self._window_counts = counts
         self._window_drops = suspected
+        substitutions = self._sim.grid_substitutions
+        built, total = self._sim.grid_progress()
         trouble = [f'{window[k]} {k}' for k in INPUT_STATUSES if k != 'ok' and window[k]]
         if drops:
             trouble.append(f'{drops} suspected drops')
+        if substitutions > self._window_substitutions:
+            trouble.append(f'{substitutions - self._window_substitutions} samples at a '
+                           f'neighbouring wheel angle (tube grid {built} of {total} built, '
+                           f'up to {self._sim.grid_substitution_max_deg:.1f} deg off)')
+        self._window_substitutions = substitutions
         if trouble:
             level, message = DiagnosticStatus.WARN, ', '.join(trouble)
         elif received == 0:
@@ -801,6 +811,9 @@ class SpindleLoadsNode(Node):
         items += [(f'active.{k}', v) for k, v in self.controls.items()]
         items.append(('controls_pending', self._controls_pending))
         items.append(('variants_building', not self._sim.wait_ready(0.0)))
+        items.append(('grid_angles_built', f'{built}/{total}' if total else 'n/a'))
+        items.append(('grid_substitutions', substitutions))
+        items.append(('grid_substitution_max_deg', self._sim.grid_substitution_max_deg))
         items += [(f'preload.{k}', float(v))
                   for k, v in zip(('fx', 'fy', 'fz', 'mx', 'my', 'mz'), self._preload)]
         items.append(('model_build_s', self.build_time_s))

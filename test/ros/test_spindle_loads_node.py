@@ -409,6 +409,64 @@ def test_controls_switch_cavity_amplitude_as_frfs_predict(ros, start_process, sm
 
 
 @pytest.mark.dds
+def test_turning_tubes_never_wait_for_the_grid(ros, start_process):
+    """
+    Tubes on a turning wheel: every sample answered while the background fills the grid.
+
+    The full default model with a 90 deg grid (four angles per tube combination, each a
+    1048-state eigen-decomposition of seconds). The tubes are switched on at rest (the
+    switch waits for one grid angle only); then the wheel turns through the four angles
+    twice, 300 samples at each, while the background is still building. However far it
+    has got, each sample is answered once, in order, with a finite wrench: a sample whose
+    angle is not built uses the nearest one that is (never an assembly in the stream),
+    and the diagnostics count it. Once the grid is complete (``grid_angles_built`` 4/4)
+    a further turn adds no substitution.
+    """
+    from sensor_msgs.msg import JointState
+    overrides = [a for k, v in PHYSICS.items() for a in ('-p', f'{k}:={v}')]
+    start_process(node_argv('--params-file', CONFIG, *overrides,
+                            '-p', 'diagnostics_period_s:=0.1'))
+    wheel = ros.wheel('')
+    wheel.handshake()
+    _set_ok(wheel, {'controls.secondary_cavities.enabled': True})
+    last_status(ros, '/spindle_loads', lambda v: (
+        v['controls_pending'] == '0' and v['active.controls.secondary_cavities.enabled']
+        == 'true'), timeout=120.0)
+
+    def turn(angle):
+        msg = JointState()
+        msg.name = ['wheel_joint']
+        msg.position = [float(angle)]
+        wheel.joint_pub.publish(msg)
+        ros.spin_for(0.05)
+    per = 300
+    start = [0]
+
+    def run_turns(n_angles):
+        angles = [k * np.pi / 2 for k in range(n_angles)]
+        pauses = {i * per: (lambda a=a: turn(a)) for i, a in enumerate(angles)}
+        stamps = [T0_NS + (start[0] + i) * PERIOD_NS for i in range(per * n_angles)]
+        start[0] += len(stamps)
+        t = np.arange(len(stamps)) / FS_HZ
+        out = wheel.stream(stamps, 1e-4 * np.sin(2 * np.pi * 60.0 * t), pauses=pauses,
+                           window=800)
+        assert stamps_of(out) == stamps                  # one answer per input, in order
+        assert np.all(np.isfinite([cv.msg_to_wrench(m) for m in out]))
+    run_turns(8)
+    _, done = last_status(ros, '/spindle_loads', lambda v: v['grid_angles_built'] == '4/4',
+                          timeout=300.0)
+    print(f"substituted while the grid filled: {done['grid_substitutions']} samples, up to "
+          f"{done['grid_substitution_max_deg']} deg")
+    assert int(done['grid_substitutions']) >= 0
+    assert 0.0 <= float(done['grid_substitution_max_deg']) <= 180.0
+    run_turns(4)
+    ros.diagnostics.clear()
+    _, after = last_status(ros, '/spindle_loads',
+                           lambda v: int(v['outputs_published']) >= start[0])
+    assert after['grid_substitutions'] == done['grid_substitutions']
+
+
+@pytest.mark.dds
 def test_parameter_services_describe_and_reject(ros, small_params):
     """
     describe_parameters shows units, ranges and read-only flags; bad sets are refused.
