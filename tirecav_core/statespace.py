@@ -40,7 +40,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 import math
 import threading
-from typing import List, Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -140,21 +140,28 @@ def _hold_integrals(lam: NDArray, dt: float) -> Tuple[NDArray, NDArray, NDArray]
 
 #: Input samples one interval of each hold weighs (oldest first, the last is the new one).
 HOLD_SAMPLES = {'zoh': 2, 'foh': 2, 'cubic': 4}
-#: Terms of the phi_k power series (|lam dt| <= pi / 2: the last term is below 1e-24).
-_PHI_TERMS = 32
+#: Terms of the phi_k power series (|lam dt| <= pi / 2: the last term is below 1e-20).
+_PHI_TERMS = 26
+#: ``_PHI_COEF[m, k - 1] = 1 / (m + k)!``: phi_k(x) = sum_m x^m _PHI_COEF[m, k - 1].
+_PHI_COEF = np.array([[1.0 / math.factorial(m + k) for k in range(1, 5)]
+                      for m in range(_PHI_TERMS)])
 
 
-def _phi_functions(x: NDArray, k_max: int) -> List[NDArray]:
-    """Return ``[phi_1(x), ..., phi_kmax(x)]``, ``phi_k(x) = sum_m x^m / (m + k)!``."""
-    out = []
-    for k in range(1, k_max + 1):
-        term = np.full(x.shape, 1.0 / math.factorial(k), dtype=complex)
-        acc = term.copy()
-        for m in range(1, _PHI_TERMS):
-            term = term * x / (m + k)
-            acc = acc + term
-        out.append(acc)
-    return out
+def _phi_functions(x: NDArray, k_max: int) -> NDArray:
+    """
+    Return ``phi_k(x) = sum_m x^m / (m + k)!`` for k = 1 .. k_max, shape (k_max, size).
+
+    One matrix product of the powers of x with the coefficients (no cancellation: the
+    series converges absolutely, |x| <= pi / 2 here).
+    """
+    x = np.asarray(x, dtype=complex).reshape(-1)
+    powers = np.empty((x.size, _PHI_TERMS), dtype=complex)
+    powers[:, 0] = 1.0
+    powers[:, 1:] = x[:, None]
+    np.cumprod(powers, axis=1, out=powers)
+    if k_max > _PHI_COEF.shape[1]:
+        raise TirecavError(f'_phi_functions: k_max {k_max} > {_PHI_COEF.shape[1]}')
+    return (powers @ _PHI_COEF[:, :k_max]).T
 
 
 def lagrange_nodes(dt: float, previous: Sequence[float] = ()) -> NDArray:
@@ -191,7 +198,7 @@ def lagrange_weights(lam: NDArray, dt: float, nodes: NDArray) -> Tuple[NDArray, 
     P = nodes.size
     coef = np.linalg.inv(np.vander(nodes, P, increasing=True))      # a[j, p]
     phis = _phi_functions(lam * dt, P)
-    integrals = np.array([dt * math.factorial(j) * phis[j] for j in range(P)])
+    integrals = dt * np.array([math.factorial(j) for j in range(P)])[:, None] * phis
     weights = coef.T @ integrals
     slope = np.array([sum(j * coef[j, p] for j in range(1, P)) for p in range(P)]) / dt
     return weights, slope
