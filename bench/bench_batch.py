@@ -6,7 +6,8 @@ Simulator reduces it, discretized with the Simulator's hold at 10 kHz and driven
 band-limited road.
 Printed: seconds of simulated road per second of compute for the blocked simulation and
 for ``scipy.signal.dlsim`` on the same discrete system (real block-diagonal form), their
-ratio, the agreement of the two outputs and the per-sample ``step`` time.
+ratio, the agreement of the two outputs, the per-sample ``step`` time and the cost of
+discretizing an interval not seen before (jittered stamps).
 
 Usage: ``.venv/bin/python bench/bench_batch.py [--seconds S] [--dlsim-seconds S]
 [--blas-threads N]``.
@@ -113,6 +114,17 @@ def main() -> int:
         q, _ = disc.step(q, *u_long[k - H + 1:k + 1])
     per_step = (time.perf_counter() - start) / (n_step - H + 1)
     print(f'per-sample step: {per_step * 1e6:.1f} us')
+    rng = np.random.default_rng(1)
+    for hold in (HOLD, 'foh'):
+        n_disc = 300
+        start = time.perf_counter()
+        for _ in range(n_disc):
+            h = (1.0 + 0.02 * rng.uniform(-1.0, 1.0)) / FS
+            prev = (h * 1.01, h * 0.99) if hold == 'cubic' else ()
+            red.discretize(h, hold, previous=prev)
+        per_disc = (time.perf_counter() - start) / n_disc
+        print(f'discretization of a new interval ({hold} hold; a stream with jittered '
+              f'stamps needs one per sample): {per_disc * 1e6:.0f} us')
     return 0
 
 
