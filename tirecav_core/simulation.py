@@ -36,6 +36,7 @@ equal intervals share one cached discretization and :meth:`Simulator.run` reprod
 from __future__ import annotations
 
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 import hashlib
 import math
@@ -349,13 +350,11 @@ class Simulator:
         grids = [combo + (j,) for j in _grid_order(self.n_angles)[1:]
                  for combo in dependent_combos]
         first = todo.pop(0) if all_combinations else None
-        if first is not None:
-            self._variant_of(first)
         # Combinations that do not turn with the wheel are one small eigen-problem each:
         # build them here, so that switching the cavity or the acoustic damping is
         # immediate from the first sample; only the rotating-tube grids go to the thread.
-        for key in [k for k in todo if k[4] is None]:
-            self._variant_of(key)
+        now = ([first] if first is not None else []) + [k for k in todo if k[4] is None]
+        self._build_now(now)
         todo = [k for k in todo if k[4] is not None] + grids
         if not self._background:
             for key in todo:
@@ -369,6 +368,31 @@ class Simulator:
                                                 name='tirecav-variants')
         if start:
             self._worker.start()
+
+    def _build_now(self, keys: List[tuple]) -> None:
+        """
+        Build ``keys`` before returning, on both cores when one of them is large.
+
+        The first small one goes alone (it fills the shared structure and coupling
+        caches), then the rest on two threads: the eigen-decompositions release the
+        interpreter lock, so the current variant with tubes (a 1048-state problem) and the
+        small ones overlap instead of queueing.
+        """
+        if not keys:
+            return
+        small = [k for k in keys if k[4] is None]
+        lead = small[0] if small else keys[0]
+        self._variant_of(lead)
+        rest = [k for k in keys if k != lead]
+        if len(rest) < 2:
+            for key in rest:
+                self._variant_of(key)
+            return
+        large = [k for k in rest if k[4] is not None]
+        rest = large + [k for k in rest if k[4] is None]      # the long one starts first
+        with ThreadPoolExecutor(max_workers=2, thread_name_prefix='tirecav-start') as pool:
+            for future in [pool.submit(self._variant_of, key) for key in rest]:
+                future.result()
 
     def _work(self) -> None:
         """Build queued grid variants (background thread, lowest CPU priority)."""
