@@ -47,7 +47,7 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple
 import numpy as np
 from numpy.typing import NDArray
 
-from tirecav_core.errors import InputError, ParameterError, TirecavError
+from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.parameters import ModelConfig, REGISTRY
 from tirecav_core.statespace import HOLD_SAMPLES, ModalStateSpace
 
@@ -204,8 +204,8 @@ class Simulator:
             raise ParameterError('missing_angle', f"expected 'build' or 'nearest', got "
                                  f'{missing_angle!r}')
         self._missing_angle = missing_angle
-        #: Look-ups that used a neighbouring grid angle (``missing_angle='nearest'``):
-        #: one per step, one per regular run of :meth:`run`.
+        #: Steps that used a neighbouring grid angle (``missing_angle='nearest'``; one
+        #: per regular run of :meth:`run`), counted on the stepping thread only.
         self.grid_substitutions = 0
         #: Largest wheel-angle offset of those substitutions [deg].
         self.grid_substitution_max_deg = 0.0
@@ -410,9 +410,11 @@ class Simulator:
                 key = self._queue.pop(0)
             try:
                 self._variant_of(key)
-            except (TirecavError, ArithmeticError, np.linalg.LinAlgError) as exc:
-                # left for the step that needs it, which raises in the caller's thread
-                self.background_errors.append((key, str(exc)))
+            except Exception as exc:        # any failure must not end the thread
+                # left for the step that needs it, which raises in the caller's thread;
+                # the queue goes on (a thread that died here would strand it)
+                with self._lock:
+                    self.background_errors.append((key, f'{type(exc).__name__}: {exc}'))
 
     def wait_ready(self, timeout: Optional[float] = None) -> bool:
         """
@@ -470,7 +472,9 @@ class Simulator:
         """
         return bool(combo[0] and combo[1] and self.n_angles > 1)
 
-    def _lookup(self, controls: Mapping[str, Any], angle_rad: float) -> Variant:
+    def _lookup(self, controls: Mapping[str, Any], angle_rad: float,
+                count: bool = False) -> Variant:
+        """Return the variant of ``controls`` at a wheel angle (``count``: a step's)."""
         combo = self._combo_key(controls)
         if not self._dependent(combo):
             return self._variant_of(combo + (None,))
@@ -481,7 +485,7 @@ class Simulator:
                 if hit is None:
                     hit = self._nearest_built(combo, angle_rad)
             if hit is not None:
-                if hit.key[4] != index:
+                if hit.key[4] != index and count:
                     self.grid_substitutions += 1
                     off = abs(math.remainder(angle_rad - hit.angle_rad, 2.0 * math.pi))
                     self.grid_substitution_max_deg = max(self.grid_substitution_max_deg,
@@ -670,9 +674,9 @@ class Simulator:
         u, code, msg = self._inputs(road, hub)
         if self._pending is not None:
             controls, self._pending = self._pending, None
-            self._switch(self._lookup(controls, angle))
+            self._switch(self._lookup(controls, angle, count=True))
         elif self._turning:
-            self._switch(self._lookup(self._controls, angle))
+            self._switch(self._lookup(self._controls, angle, count=True))
         # (otherwise the variant in use is the one of the controls: set_controls or the
         # pending switch above put it there)
         modal = self._variant.modal
@@ -800,7 +804,7 @@ class Simulator:
 
     def _run_block(self, t, road, hub, angle, n, end, dt_ns, wrench, status, events) -> None:
         """Simulate the regular run ``n:end`` in one batch."""
-        self._switch(self._lookup(self._controls, float(angle[n])))
+        self._switch(self._lookup(self._controls, float(angle[n]), count=True))
         modal = self._variant.modal
         disc = modal.discretize(dt_ns * NS, HOLD)
         u = np.column_stack([road[n:end], hub[n:end]])

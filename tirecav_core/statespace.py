@@ -140,6 +140,12 @@ def _hold_integrals(lam: NDArray, dt: float) -> Tuple[NDArray, NDArray, NDArray]
 
 #: Input samples one interval of each hold weighs (oldest first, the last is the new one).
 HOLD_SAMPLES = {'zoh': 2, 'foh': 2, 'cubic': 4}
+#: Largest Lebesgue constant of the cubic hold's stencil on its interval (the held input
+#: stays within this factor of the largest sample): 1.63 for regular stamps, 1.94 with
+#: intervals 1.4, 0.6 and 1 dt; an interval much longer than the two before it (3.05 at
+#: twice their length, a lost sample) or two stamps very close together (386 at 1e-3 dt)
+#: exceed it, and that interval takes the first-order hold instead.
+CUBIC_LEBESGUE_MAX = 2.5
 #: Terms of the phi_k power series (|lam dt| <= pi / 2: the last term is below 1e-20).
 _PHI_TERMS = 26
 #: ``_PHI_COEF[m, k - 1] = 1 / (m + k)!``: phi_k(x) = sum_m x^m _PHI_COEF[m, k - 1].
@@ -174,6 +180,14 @@ def lagrange_nodes(dt: float, previous: Sequence[float] = ()) -> NDArray:
     """
     back = np.cumsum(np.asarray(previous, dtype=float)[::-1])[::-1] if len(previous) else []
     return np.concatenate([-np.asarray(back) / dt, [0.0, 1.0]])
+
+
+def lebesgue_constant(nodes: NDArray) -> float:
+    """Return ``max over sigma in [0, 1] of sum_p |l_p(sigma)|`` for the hold's nodes."""
+    nodes = np.asarray(nodes, dtype=float)
+    coef = np.linalg.inv(np.vander(nodes, nodes.size, increasing=True))
+    sigma = np.linspace(0.0, 1.0, 65)
+    return float(np.abs(np.vander(sigma, nodes.size, increasing=True) @ coef).sum(axis=1).max())
 
 
 def lagrange_weights(lam: NDArray, dt: float, nodes: NDArray) -> Tuple[NDArray, NDArray]:
@@ -554,7 +568,9 @@ class ModalStateSpace:
             ``cubic``, ``foh`` or ``zoh``.
         previous : sequence of float
             ``cubic`` only: the two intervals before this one [s], oldest first (default:
-            both equal to ``dt``).
+            both equal to ``dt``). When they make the stencil's Lebesgue constant exceed
+            :data:`CUBIC_LEBESGUE_MAX` (very uneven stamps) the interval takes the
+            first-order hold, in the same four-sample layout.
 
         """
         if method not in HOLD_SAMPLES:
@@ -587,9 +603,17 @@ class ModalStateSpace:
             weights = np.array([g0 - g1, g1])
             slope = np.array([-1.0, 1.0]) / dt
         else:
-            phi = np.exp(self.lam * dt)
             nodes = lagrange_nodes(dt, previous or (dt,) * n_prev)
-            weights, slope = lagrange_weights(np.where(stiff, 0.0, self.lam), dt, nodes)
+            if previous and lebesgue_constant(nodes) > CUBIC_LEBESGUE_MAX:
+                # stamps too uneven for a cubic through them: linear on this interval
+                phi, g0, g1 = _hold_integrals(self.lam, dt)
+                weights = np.zeros((HOLD_SAMPLES[method], self.lam.size), dtype=complex)
+                weights[-2], weights[-1] = g0 - g1, g1
+                slope = np.zeros(HOLD_SAMPLES[method])
+                slope[-2:] = np.array([-1.0, 1.0]) / dt
+            else:
+                phi = np.exp(self.lam * dt)
+                weights, slope = lagrange_weights(np.where(stiff, 0.0, self.lam), dt, nodes)
         weights = np.asarray(weights, dtype=complex)
         if method != 'zoh' and np.any(stiff):
             # trapezoidal rule (Tustin) for modes above fs / 4: see the docstring

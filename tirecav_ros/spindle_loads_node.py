@@ -504,6 +504,7 @@ class SpindleLoadsNode(Node):
         self._window_counts = dict(self.stats.counts)
         self._window_drops = 0
         self._window_substitutions = 0
+        self._window_failures = 0
         self._hub = 0.0
         self._angle = 0.0
         self._t0_ns: Optional[int] = None
@@ -777,6 +778,10 @@ class SpindleLoadsNode(Node):
         trouble = [f'{window[k]} {k}' for k in INPUT_STATUSES if k != 'ok' and window[k]]
         if drops:
             trouble.append(f'{drops} suspected drops')
+        if len(self._sim.background_errors) > self._window_failures:
+            trouble.append(f'{len(self._sim.background_errors) - self._window_failures} '
+                           'control variants failed to build in the background')
+            self._window_failures = len(self._sim.background_errors)
         if substitutions > self._window_substitutions:
             trouble.append(f'{substitutions - self._window_substitutions} samples at a '
                            f'neighbouring wheel angle (tube grid {built} of {total} built, '
@@ -811,6 +816,10 @@ class SpindleLoadsNode(Node):
         items += [(f'active.{k}', v) for k, v in self.controls.items()]
         items.append(('controls_pending', self._controls_pending))
         items.append(('variants_building', not self._sim.wait_ready(0.0)))
+        failures = list(self._sim.background_errors)
+        items.append(('variants_failed', len(failures)))
+        if failures:
+            items.append(('last_variant_failure', f'{failures[-1][0]}: {failures[-1][1]}'))
         items.append(('grid_angles_built', f'{built}/{total}' if total else 'n/a'))
         items.append(('grid_substitutions', substitutions))
         items.append(('grid_substitution_max_deg', self._sim.grid_substitution_max_deg))

@@ -1,5 +1,7 @@
 """Tests of tirecav_core.simulation: the stepping engine of the node and of batch replay."""
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -359,10 +361,41 @@ def test_nearest_missing_angle_uses_a_built_angle_instead_of_building(config):
     assert near.grid_progress() == (1, 4)
     assert near.grid_substitutions == 200
     assert near.grid_substitution_max_deg == pytest.approx(90.0)
+    near.set_controls(tubes)                      # a look-up, not a step: not counted
+    assert near.grid_substitutions == 200
     held.step(t[-1] + 1.0 / FS, 0.0, wheel_angle=np.pi / 2)
     assert held.grid_progress() == (2, 4) and held.grid_substitutions == 0
     with pytest.raises(ParameterError, match='missing_angle'):
         Simulator(config, missing_angle='wait')
+
+
+class _FailingGridSimulator(Simulator):
+    """A Simulator whose background builder meets a failure that is not a TirecavError."""
+
+    def _variant_of(self, key, model=None):
+        if key[4] == 1 and threading.current_thread().name == 'tirecav-variants':
+            raise RuntimeError('injected failure')
+        return super()._variant_of(key, model)
+
+
+def test_background_builder_survives_any_failure(config):
+    """
+    A failure of one grid variant in the background is recorded; the queue goes on.
+
+    The builder thread must not die on an exception of any type (it would strand the
+    rest of the queue and report nothing): the failed key is in background_errors with
+    the exception's type, every other grid angle is built, and the step that needs the
+    failed one builds it on its own thread.
+    """
+    cfg = config.with_values({'controls.secondary_cavities.enabled': True})
+    sim = _FailingGridSimulator(cfg, switchable=False)
+    assert sim.wait_ready(300.0)
+    failed = [key for key, _ in sim.background_errors]
+    assert [k[4] for k in failed] == [1]
+    assert 'RuntimeError: injected failure' in sim.background_errors[0][1]
+    assert sim.grid_progress() == (3, 4)
+    sim.step(0.0, 0.0, wheel_angle=np.pi / 2)
+    assert sim.grid_progress() == (4, 4)
 
 
 def test_run_rejects_bad_arrays(fresh):

@@ -9,7 +9,8 @@ from tirecav_core.errors import InputError, TirecavError
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
 from tirecav_core.simulation import HOLD
-from tirecav_core.statespace import BAND_RTOL, continuous, ModalStateSpace
+from tirecav_core.statespace import (BAND_RTOL, continuous, CUBIC_LEBESGUE_MAX, lagrange_nodes,
+                                     lebesgue_constant, ModalStateSpace)
 
 FS = 10000.0                     # sampling rate of the node [Hz]
 BAND = np.linspace(10.0, 500.0, 491)
@@ -258,8 +259,9 @@ def test_cubic_hold_exact_for_cubic_inputs(irregular):
     lam^(k+1)``, k = 0..3 (substitution: r' - lam r = b u). The hold interpolates the
     last four samples with the one cubic through them, which is ``u`` itself, so the
     discrete states equal the closed form at every sample to rounding (1e-12 of the
-    state scale), for stamps 1/FS apart and for stamps jittered by up to 40 %. The
-    first-order hold, exact only for linear inputs, is off by far more.
+    state scale), for stamps 1/FS apart and for stamps jittered by up to 20 % (every
+    stencil then keeps the cubic: its Lebesgue constant stays below CUBIC_LEBESGUE_MAX).
+    The first-order hold, exact only for linear inputs, is off by far more.
     """
     modal = ModalStateSpace.from_system(synthetic(2))
     assert np.all(np.abs(modal.lam) / FS <= np.pi / 2)
@@ -267,7 +269,7 @@ def test_cubic_hold_exact_for_cubic_inputs(irregular):
     n = 400
     steps = np.full(n + 2, 1.0 / FS)
     if irregular:
-        steps *= rng.uniform(0.6, 1.4, n + 2)
+        steps *= rng.uniform(0.8, 1.2, n + 2)
     t = np.concatenate([[0.0], np.cumsum(steps)]) - steps[0] - steps[1]   # t[2] = 0
     c = np.array([[1e-4, -3e-5], [2e-1, 5e-2], [-4e2, 1e2], [3e5, -2e5]])  # u = sum c_j t^j
     u = np.stack([sum(c[j] * tt ** j for j in range(4)) for tt in t])
@@ -284,8 +286,9 @@ def test_cubic_hold_exact_for_cubic_inputs(irregular):
         for k in range(3, t.size):
             h = t[k] - t[k - 1]
             if method == 'cubic':
-                disc = modal.discretize(h, 'cubic', previous=(t[k - 2] - t[k - 3],
-                                                              t[k - 1] - t[k - 2]))
+                previous = (t[k - 2] - t[k - 3], t[k - 1] - t[k - 2])
+                assert lebesgue_constant(lagrange_nodes(h, previous)) < CUBIC_LEBESGUE_MAX
+                disc = modal.discretize(h, 'cubic', previous=previous)
                 q, _ = disc.step(q, *u[k - 3:k + 1])
             else:
                 q, _ = modal.discretize(h, 'foh').step(q, u[k - 1], u[k])
@@ -293,6 +296,31 @@ def test_cubic_hold_exact_for_cubic_inputs(irregular):
         errors[method] = worst / np.max(np.abs(exact))
     assert errors['cubic'] < 1e-12
     assert errors['foh'] > 1e3 * errors['cubic']
+
+
+def test_cubic_hold_falls_back_to_linear_on_very_uneven_stamps():
+    """
+    Stamps too uneven for a cubic through them: that interval takes the first-order hold.
+
+    The cubic's Lebesgue constant on the interval bounds how far the held input can
+    swing beyond the samples: 1.63 for regular stamps, 1.94 for intervals 1.4, 0.6, 1 dt
+    (cubic kept), 386 when two stamps are 1e-3 dt apart and 3.05 when the interval is
+    twice the two before it (a lost sample): above CUBIC_LEBESGUE_MAX (2.5) the weights
+    are the first-order hold's, placed on the last two samples (the same numbers as
+    ``discretize(dt, 'foh')``), and the two older samples weigh nothing.
+    """
+    modal = ModalStateSpace.from_system(synthetic(3))
+    dt = 1.0 / FS
+    assert lebesgue_constant(lagrange_nodes(dt, (dt, dt))) == pytest.approx(1.631, abs=1e-3)
+    kept = modal.discretize(dt, 'cubic', previous=(1.4 * dt, 0.6 * dt))
+    assert np.all(np.abs(kept.beta[0]) > 0.0)
+    foh = modal.discretize(dt, 'foh')
+    for previous in ((dt, 1e-3 * dt), (0.5 * dt, 0.5 * dt)):
+        assert lebesgue_constant(lagrange_nodes(dt, previous)) > CUBIC_LEBESGUE_MAX
+        disc = modal.discretize(dt, 'cubic', previous=previous)
+        assert disc.n_hold == 4 and np.all(disc.beta[:2] == 0.0)
+        np.testing.assert_array_equal(disc.beta[2:], foh.beta)
+        np.testing.assert_array_equal(disc.phi, foh.phi)
 
 
 def test_equilibrium_start_has_no_transient():
