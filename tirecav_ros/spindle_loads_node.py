@@ -91,11 +91,15 @@ STATUSES = ('ok', 'rejected_nonfinite', 'rejected_stamp', 'reset_gap', 'loss_of_
 #: simulator).
 MALFORMED = 'rejected_malformed'
 
+#: A sample the simulator could not step (it raised, e.g. a control variant that could
+#: not be assembled): not integrated, no wrench, the state unchanged, the stream goes on.
+MODEL_ERROR = 'rejected_model'
+
 #: Every status a ``road_height`` message is counted under (``status.<status>``).
-INPUT_STATUSES = STATUSES + (MALFORMED,)
+INPUT_STATUSES = STATUSES + (MALFORMED, MODEL_ERROR)
 
 #: Statuses whose sample is not integrated and yields no wrench.
-REJECTED = ('rejected_nonfinite', 'rejected_stamp', MALFORMED)
+REJECTED = ('rejected_nonfinite', 'rejected_stamp', MALFORMED, MODEL_ERROR)
 
 #: Parameters rclpy declares itself.
 _RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
@@ -295,11 +299,11 @@ class InputStatistics:
             self._interval(stamp_ns - self._last_ns)
         self._last_ns = stamp_ns
 
-    def record_malformed(self, reason: str) -> None:
-        """Account for one ``road_height`` message whose bytes were refused."""
+    def record_malformed(self, reason: str, status: str = MALFORMED) -> None:
+        """Account for one ``road_height`` message refused before or by the simulator."""
         self.received += 1
-        self.counts[MALFORMED] += 1
-        self.last_rejection = f'{MALFORMED}: {reason}'
+        self.counts[status] += 1
+        self.last_rejection = f'{status}: {reason}'
 
     def _interval(self, dt_ns: int) -> None:
         if dt_ns <= 0:
@@ -698,7 +702,14 @@ class SpindleLoadsNode(Node):
         # sample either not yet counted or counted and published.
         with self._lock:
             started = time.perf_counter_ns()
-            result = self._sim.step(t, height, hub=self._hub, wheel_angle=self._angle)
+            try:
+                result = self._sim.step(t, height, hub=self._hub, wheel_angle=self._angle)
+            except Exception as exc:        # a model failure must not stop the stream
+                self.stats.record_malformed(f'{type(exc).__name__}: {exc}', MODEL_ERROR)
+                self.get_logger().error(
+                    f'road_height sample at {stamp_ns} ns not stepped ({MODEL_ERROR}): '
+                    f'{exc}', throttle_duration_sec=_LOG_THROTTLE_S)
+                return
             step_ns = time.perf_counter_ns() - started
             status = result.status
             self.stats.record(stamp_ns, status, step_ns, result.message)

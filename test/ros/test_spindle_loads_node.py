@@ -556,6 +556,53 @@ def test_bad_input_is_diagnosed_and_never_published(ros, small_params):
     assert DiagnosticStatus.WARN in levels
 
 
+class _FailingStep:
+    """Stands in for a model failure: the wrapped simulator raises on chosen stamps."""
+
+    def __init__(self, sim, fail_at_s):
+        self._sim = sim
+        self._fail = set(fail_at_s)
+
+    def __getattr__(self, name):
+        return getattr(self._sim, name)
+
+    def step(self, t, *args, **kwargs):
+        if round(t, 6) in self._fail:
+            raise ArithmeticError('injected model failure')
+        return self._sim.step(t, *args, **kwargs)
+
+
+@pytest.mark.dds
+def test_a_model_failure_rejects_the_sample_and_the_stream_goes_on(ros, small_params):
+    """
+    The simulator raising on a sample: no wrench for it, counted, the next ones answered.
+
+    Two of 30 samples meet an (injected) exception inside the simulator's step: they are
+    counted under rejected_model with the error in last_rejection, the level is WARN,
+    and the 28 others are answered in order, finite.
+    """
+    from diagnostic_msgs.msg import DiagnosticStatus
+    node = in_process_node(ros, 'diagnostics_period_s:=0.1', params=[small_params])
+    node._sim = _FailingStep(node._sim, {0.010, 0.011})
+    wheel = ros.wheel('')
+    wheel.handshake()
+    ms = 1_000_000
+    stamps = [T0_NS + k * ms for k in range(30)]
+    for k, stamp in enumerate(stamps):
+        wheel.send_road(stamp, 1e-4 * math.sin(0.3 * k))
+    accepted = [st for k, st in enumerate(stamps) if k not in (10, 11)]
+    ros.spin_until(lambda: len(wheel.wrenches) >= len(accepted), TIMEOUT_S, 'the wrenches')
+    status, values = last_status(ros, '/spindle_loads',
+                                 lambda v: v['inputs_received'] == str(len(stamps)))
+    assert stamps_of(wheel.wrenches) == accepted
+    assert np.all(np.isfinite([cv.msg_to_wrench(m) for m in wheel.wrenches]))
+    assert values['status.rejected_model'] == '2' and values['inputs_rejected'] == '2'
+    assert values['last_rejection'] == ('rejected_model: ArithmeticError: injected model '
+                                        'failure')
+    levels = {st.level for msg in ros.diagnostics for st in msg.status}
+    assert DiagnosticStatus.WARN in levels
+
+
 @pytest.mark.dds
 def test_two_instances_answer_only_their_own_topics(ros, start_process, small_params):
     """Nodes in /fl and /fr: samples sent to one namespace are answered by that node only."""
