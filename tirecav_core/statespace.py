@@ -689,16 +689,6 @@ class DiscreteModal:
         return self.beta.shape[0]
 
     @property
-    def beta0(self) -> NDArray:
-        """Return the weight of the previous sample ``u[n-1]``."""
-        return self.beta[-2]
-
-    @property
-    def beta1(self) -> NDArray:
-        """Return the weight of the new sample ``u[n]``."""
-        return self.beta[-1]
-
-    @property
     def n_inputs(self) -> int:
         """Return the number of inputs."""
         return self.D.shape[1]
