@@ -419,8 +419,8 @@ def test_turning_tubes_never_wait_for_the_grid(ros, start_process):
     twice, 300 samples at each, while the background is still building. However far it
     has got, each sample is answered once, in order, with a finite wrench: a sample whose
     angle is not built uses the nearest one that is (never an assembly in the stream),
-    and the diagnostics count it. Once the grid is complete (``grid_angles_built`` 4/4)
-    a further turn adds no substitution.
+    and the diagnostics count it with its offset (whole grid steps). Once the grid is
+    complete (``grid_angles_built`` 4/4) a further turn adds no substitution.
     """
     from sensor_msgs.msg import JointState
     overrides = [a for k, v in PHYSICS.items() for a in ('-p', f'{k}:={v}')]
@@ -457,8 +457,11 @@ def test_turning_tubes_never_wait_for_the_grid(ros, start_process):
                           timeout=300.0)
     print(f"substituted while the grid filled: {done['grid_substitutions']} samples, up to "
           f"{done['grid_substitution_max_deg']} deg")
-    assert int(done['grid_substitutions']) >= 0
-    assert 0.0 <= float(done['grid_substitution_max_deg']) <= 180.0
+    # the count and the largest offset come from the same steps: both zero or both not,
+    # and a substitution on the 90 deg grid is a whole number of grid steps away
+    n_sub, max_deg = int(done['grid_substitutions']), float(done['grid_substitution_max_deg'])
+    assert (n_sub == 0) == (max_deg == 0.0)
+    assert max_deg / 90.0 == pytest.approx(round(max_deg / 90.0), abs=1e-6)
     run_turns(4)
     ros.diagnostics.clear()
     _, after = last_status(ros, '/spindle_loads',
