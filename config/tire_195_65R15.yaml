@@ -55,6 +55,8 @@
     frame_id: wheel_hub  # frame_id of the published wrench
     max_gap_s: 0.05  # Largest input interval integrated; longer gaps reset the state [s]
     qos_depth: 1000  # History depth of the input and output topics
+    qos_history: keep_last  # History of the input and output topics: keep_last (qos_depth samples, the oldest overwritten) or keep_all (a full reader holds its reliable writer back)
+    variant_cache_dir: ""  # Folder of the on-disk store of built control variants, shared by every node of the same tire (empty: $ROS_HOME/tirecav/variants)
     diagnostics_period_s: 1.0  # Period of /diagnostics [s]
     reduction:
       fmax_hz: 1000.0  # Keep state-space modes below this frequency (plus the static correction) [Hz]

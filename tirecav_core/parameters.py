@@ -248,6 +248,13 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        **_POS),
     _p('qos_depth', 'int', 1000, '-', 'History depth of the input and output topics',
        low=1, high=100000),
+    _p('qos_history', 'str', 'keep_last', '-',
+       'History of the input and output topics: keep_last (qos_depth samples, the oldest '
+       'overwritten) or keep_all (a full reader holds its reliable writer back)',
+       choices=('keep_last', 'keep_all')),
+    _p('variant_cache_dir', 'str', '', '-',
+       'Folder of the on-disk store of built control variants, shared by every node of '
+       'the same tire (empty: $ROS_HOME/tirecav/variants)'),
     _p('diagnostics_period_s', 'float', 1.0, 's', 'Period of /diagnostics', high=3600.0,
        **_POS),
     _p('reduction.fmax_hz', 'float', 1000.0, 'Hz',

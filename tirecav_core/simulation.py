@@ -35,13 +35,9 @@ equal intervals share one cached discretization and :meth:`Simulator.run` reprod
 
 from __future__ import annotations
 
-from collections import OrderedDict
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
-import hashlib
+from concurrent.futures import Future, InvalidStateError
+from dataclasses import dataclass, field
 import math
-import os
-import threading
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
@@ -50,16 +46,20 @@ from numpy.typing import NDArray
 from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.parameters import ModelConfig, REGISTRY
 from tirecav_core.statespace import HOLD_SAMPLES, ModalStateSpace
+from tirecav_core.status import Status, STEP_STATUSES
+# Re-exported: the variant vocabulary lived here before it had a module of its own.
+from tirecav_core.variants import (_grid_order, Combo, combo_of,  # noqa: F401
+                                   mirror_modal, mirror_partners, mirror_transform,
+                                   SILENT_RTOL, Variant, VariantFactory, VariantKey,
+                                   VariantStore)
 
 #: The run-time parameters the simulator switches between.
 RUNTIME_CONTROLS = ('cavity.enabled', 'controls.secondary_cavities.enabled',
                     'controls.acoustic_damping.enabled', 'controls.acoustic_damping.loss_factor')
-#: Step statuses; :attr:`BatchResult.status` holds their indices.
-STATUSES = ('ok', 'rejected_nonfinite', 'rejected_stamp', 'reset_gap', 'loss_of_contact')
+#: Step statuses (:class:`~tirecav_core.status.Status`, str-valued);
+#: :attr:`BatchResult.status` holds their indices.
+STATUSES: Tuple[Status, ...] = STEP_STATUSES
 OK, REJECTED_NONFINITE, REJECTED_STAMP, RESET_GAP, LOSS_OF_CONTACT = range(5)
-#: Modes whose largest output contribution is below this share of the channel's response
-#: keep their state but no output row (``ModalStateSpace.reduce(rtol=...)``).
-SILENT_RTOL = 1e-6
 #: Resolution of the sample intervals [s] (ROS stamps count nanoseconds).
 NS = 1e-9
 #: Input hold of the time integration (``ModalStateSpace.discretize``): the causal
@@ -119,30 +119,6 @@ class BatchResult:
         return np.asarray(STATUSES, dtype=object)[self.status]
 
 
-@dataclass(frozen=True)
-class Variant:
-    """
-    One precomputed control variant.
-
-    Attributes
-    ----------
-    key : tuple
-        ``(cavity, tubes, damping, loss_factor or None, angle index or None)``.
-    angle_rad : float
-        Wheel angle the model was built at [rad].
-    modal : ModalStateSpace
-        Reduced continuous modal system.
-    preload : ndarray, shape (6,)
-        Static wrench of the model [N, N m].
-
-    """
-
-    key: tuple
-    angle_rad: float
-    modal: ModalStateSpace
-    preload: NDArray
-
-
 def _finite(value: Any) -> Optional[float]:
     """Return ``float(value)`` if it is a finite real number, else None."""
     if isinstance(value, bool):
@@ -168,7 +144,7 @@ class Simulator:
         force [N] and hub displacement [m]; no contact rule).
 
     background : bool
-        Build the rotating-tube variants (the wheel-angle grids) in a background thread
+        Build the rotating-tube variants (the wheel-angle grids) in the background
         (default) instead of in the constructor; every other control combination is
         built in the constructor either way.
     switchable : bool
@@ -183,6 +159,11 @@ class Simulator:
         Substitutions are counted in :attr:`grid_substitutions`, the largest angle
         offset they used in :attr:`grid_substitution_max_deg`; with no angle of the
         combination built yet, the step builds one.
+    factory : VariantFactory, optional
+        Where the variants come from (default: a new one with ``builder`` and
+        ``store``); the node passes one that builds in a separate process.
+    builder, store
+        Passed to a new :class:`~tirecav_core.variants.VariantFactory`.
 
     Notes
     -----
@@ -199,7 +180,8 @@ class Simulator:
 
     def __init__(self, config: ModelConfig, case: str = 'deformed', *,
                  background: bool = True, switchable: bool = True,
-                 missing_angle: str = 'build') -> None:
+                 missing_angle: str = 'build', factory: Optional[VariantFactory] = None,
+                 builder: str = 'thread', store: Optional[VariantStore] = None) -> None:
         if missing_angle not in ('build', 'nearest'):
             raise ParameterError('missing_angle', f"expected 'build' or 'nearest', got "
                                  f'{missing_angle!r}')
@@ -213,19 +195,14 @@ class Simulator:
         self._case = case
         values = config.values
         self.max_gap_s = float(values['max_gap_s'])
-        self.fmax_hz = float(values['reduction.fmax_hz'])
-        step = float(values['reduction.angle_step_deg'])
-        self.n_angles = int(math.ceil(360.0 / step - 1e-9))
-        self.angle_step_rad = 2.0 * math.pi / self.n_angles
-        self._lock = threading.Lock()
-        self._variants: Dict[tuple, Variant] = {}
-        self._angle_dependent: Dict[tuple, bool] = {}
-        self._modal_by_digest: Dict[bytes, ModalStateSpace] = {}
-        self._queue: List[tuple] = []
-        self._worker: Optional[threading.Thread] = None
-        self.background_errors: List[Tuple[tuple, str]] = []
+        self.factory = factory if factory is not None else VariantFactory(
+            config, case, store=store, builder=builder)
+        self.fmax_hz = self.factory.fmax_hz
+        self.n_angles = self.factory.n_angles
+        self.angle_step_rad = self.factory.angle_step_rad
         self._background = background
         self._switchable = switchable
+        self._prepared: set = set()
         self._controls = {
             'cavity.enabled': config.cavity.enabled,
             'controls.secondary_cavities.enabled': config.secondary_cavities.enabled,
@@ -234,10 +211,8 @@ class Simulator:
         }
         self._h_bar = config.contact.static_depth if case == 'deformed' else None
         self._turning = self._dependent(self._combo_key(self._controls))
-        self._mirror = mirror_partners(config.secondary_cavities.angles_deg, self.n_angles)
         # (id of a modal system, interval [ns]) -> (that system, its regular discretization)
         self._regular: Dict[tuple, tuple] = {}
-        self.mirrored: List[tuple] = []
         self._last_angle = 0.0
         self._prepare(config.acoustic_damping.loss_factor, all_combinations=True)
         self._variant = self._lookup(self._controls, 0.0)
@@ -246,175 +221,46 @@ class Simulator:
 
     # ------------------------------------------------------------------ variants
 
-    def _combo_key(self, controls: Mapping[str, Any]) -> tuple:
-        damping = bool(controls['controls.acoustic_damping.enabled'])
-        loss = float(controls['controls.acoustic_damping.loss_factor']) if damping else None
-        return (bool(controls['cavity.enabled']),
-                bool(controls['controls.secondary_cavities.enabled']), damping, loss)
-
-    def _model(self, combo: tuple, angle_rad: float):
-        from tirecav_core.model import build_model
-        cavity, tubes, damping, loss = combo
-        changes = {'cavity.enabled': cavity, 'controls.secondary_cavities.enabled': tubes,
-                   'controls.acoustic_damping.enabled': damping}
-        if loss is not None:
-            changes['controls.acoustic_damping.loss_factor'] = loss
-        cfg = self._config.with_values(changes)
-        return build_model(cfg, case=self._case, wheel_angle_rad=angle_rad)
-
-    def _variant_of(self, key: tuple, model=None) -> Variant:
-        """Return the variant ``key`` (combo + angle index or None), building it if new."""
-        with self._lock:
-            hit = self._variants.get(key)
-        if hit is not None:
-            return hit
-        index = key[4]
-        angle = 0.0 if index is None else index * self.angle_step_rad
-        if model is None:
-            model = self._model(key[:4], angle)
-        digest = _digest(model.system)
-        with self._lock:
-            modal = self._modal_by_digest.get(digest)
-        if modal is None and index is not None:
-            modal = self._mirrored(key, model)
-            if modal is not None:
-                with self._lock:
-                    self.mirrored.append(key)
-        if modal is None:
-            modal = ModalStateSpace.from_system(model.system).reduce(self.fmax_hz,
-                                                                     rtol=SILENT_RTOL)
-            with self._lock:
-                modal = self._modal_by_digest.setdefault(digest, modal)
-        variant = Variant(key=key, angle_rad=angle, modal=modal,
-                          preload=np.asarray(model.preload, dtype=float))
-        with self._lock:
-            return self._variants.setdefault(key, variant)
-
-    def _mirrored(self, key: tuple, model) -> Optional[ModalStateSpace]:
-        """
-        Return grid variant ``key`` as the reflection of a built one, or None.
-
-        The mouths at grid angle k reflected through the patch centre (th -> -th) are
-        the mouths at the partner angle m (:func:`mirror_partners`); the tire, the road
-        and the cavity are symmetric about that plane, so the system at k is the system
-        at m with the sine-type coordinates negated, the tubes renumbered and the
-        antisymmetric wrench components negated. That is checked entry by entry on the
-        assembled matrices (:func:`mirror_transform`); only then is the modal system at
-        m transformed (:func:`mirror_modal`), exactly, instead of decomposed again.
-        """
-        partner = self._mirror.get(key[4])
-        if partner is None or partner[0] == key[4]:
-            return None
-        with self._lock:
-            source = self._variants.get(key[:4] + (partner[0],))
-        if source is None:
-            return None
-        source_system = self._model(key[:4], source.angle_rad).system
-        found = mirror_transform(source_system, model.system, partner[1])
-        if found is None:
-            return None
-        return mirror_modal(source.modal, *found, model.system.state_labels)
+    def _combo_key(self, controls: Mapping[str, Any]) -> Combo:
+        return combo_of(controls)
 
     def _prepare(self, loss: float, all_combinations: bool) -> None:
         """
         Make the variants with acoustic loss factor ``loss`` (and, first, all others).
 
-        The variant of the current controls is built here; the other combinations and
-        the wheel-angle grids follow in a background thread when ``background`` is set
-        (a step or a switch that needs a variant not built yet builds it itself, so
-        results never depend on timing), otherwise here as well. A combination depends
-        on the wheel angle when its tubes open into a coupled cavity.
+        The variant of the current controls and every combination that does not turn
+        with the wheel are built here (one small eigen-problem each, so that switching
+        the cavity or the acoustic damping is immediate from the first sample); the
+        wheel-angle grids follow in the background when ``background`` is set (a step
+        or a switch that needs a variant not built yet builds it itself, so results
+        never depend on timing), otherwise here as well.
         """
         combos = []
         for cavity in (True, False):
             for tubes in (True, False):
-                combos.append((cavity, tubes, True, float(loss)))
+                combos.append(Combo(cavity, tubes, True, float(loss)))
                 if all_combinations:
-                    combos.append((cavity, tubes, False, None))
+                    combos.append(Combo(cavity, tubes, False, None))
         current = self._combo_key(self._controls)
         if not self._switchable:
             combos = [c for c in combos if c == current] or [current]
         combos.sort(key=lambda c: c != current)
-        todo = []
-        dependent_combos = []
-        for combo in combos:
-            dependent = bool(combo[0] and combo[1] and self.n_angles > 1)
-            with self._lock:
-                self._angle_dependent[combo] = dependent
-            todo.append(combo + ((0,) if dependent else (None,)))
-            if dependent:
-                dependent_combos.append(combo)
+        self._prepared.update(combos)
+        factory = self.factory
+        first = [factory.key(combos[0])] if all_combinations else []
+        now = first + [factory.key(c) for c in combos if not factory.dependent(c)]
         # angle by angle, so that the combinations that differ only in their loss factors
         # share one undamped decomposition (assembly._undamped_modes), and in an order
-        # where the second half of the grid is reflections of the first (_mirrored)
-        grids = [combo + (j,) for j in _grid_order(self.n_angles)[1:]
-                 for combo in dependent_combos]
-        first = todo.pop(0) if all_combinations else None
-        # Combinations that do not turn with the wheel are one small eigen-problem each:
-        # build them here, so that switching the cavity or the acoustic damping is
-        # immediate from the first sample; only the rotating-tube grids go to the thread.
-        now = ([first] if first is not None else []) + [k for k in todo if k[4] is None]
-        self._build_now(now)
-        todo = [k for k in todo if k[4] is not None] + grids
-        if not self._background:
-            for key in todo:
-                self._variant_of(key)
-            return
-        with self._lock:
-            self._queue.extend(todo)
-            start = self._worker is None
-            if start:
-                self._worker = threading.Thread(target=self._work, daemon=True,
-                                                name='tirecav-variants')
-        if start:
-            self._worker.start()
-
-    def _build_now(self, keys: List[tuple]) -> None:
-        """
-        Build ``keys`` before returning, on both cores when one of them is large.
-
-        The first small one goes alone (it fills the shared structure and coupling
-        caches), then the rest on two threads: the eigen-decompositions release the
-        interpreter lock, so the current variant with tubes (a 1048-state problem) and the
-        small ones overlap instead of queueing.
-        """
-        if not keys:
-            return
-        small = [k for k in keys if k[4] is None]
-        lead = small[0] if small else keys[0]
-        self._variant_of(lead)
-        rest = [k for k in keys if k != lead]
-        if len(rest) < 2:
-            for key in rest:
-                self._variant_of(key)
-            return
-        large = [k for k in rest if k[4] is not None]
-        rest = large + [k for k in rest if k[4] is None]      # the long one starts first
-        with ThreadPoolExecutor(max_workers=2, thread_name_prefix='tirecav-start') as pool:
-            for future in [pool.submit(self._variant_of, key) for key in rest]:
-                future.result()
-
-    def _work(self) -> None:
-        """Build queued grid variants (background thread, lowest CPU priority)."""
-        try:
-            # Linux schedules threads separately: the eigen-decompositions here must not
-            # compete with the thread that steps the model in real time.
-            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
-        except (AttributeError, OSError):
-            pass
-        while True:
-            with self._lock:
-                if not self._queue:
-                    self._worker = None
-                    return
-                key = self._queue.pop(0)
-            try:
-                self._variant_of(key)
-            except Exception as exc:        # any failure must not end the thread
-                # left for the step that needs it, which raises in the caller's thread;
-                # the queue goes on (a thread that died here would strand it)
-                with self._lock:
-                    self.background_errors.append((key, f'{type(exc).__name__}: {exc}'))
+        # where the second half of the grid is reflections of the first (mirror_partners)
+        grids = [VariantKey.of(c, j) for j in _grid_order(self.n_angles)
+                 for c in combos if factory.dependent(c)]
+        factory.build_now(list(dict.fromkeys(now)))
+        later = [k for k in grids if k not in now]
+        if self._background:
+            factory.request(later)
+        else:
+            for key in later:
+                factory.get(key)
 
     def wait_ready(self, timeout: Optional[float] = None) -> bool:
         """
@@ -426,12 +272,17 @@ class Simulator:
             Longest wait [s] (None: no limit).
 
         """
-        with self._lock:
-            worker = self._worker
-        if worker is not None:
-            worker.join(timeout)
-            return not worker.is_alive()
-        return True
+        return self.factory.wait_ready(timeout)
+
+    @property
+    def background_errors(self) -> List[Tuple[VariantKey, str]]:
+        """Return ``(key, message)`` of every background build that failed."""
+        return list(self.factory.background_errors)
+
+    @property
+    def mirrored(self) -> List[VariantKey]:
+        """Return the keys built by reflection of their mirror partner."""
+        return list(self.factory.mirrored)
 
     def prepare_loss_factor(self, value: float) -> None:
         """
@@ -446,62 +297,85 @@ class Simulator:
             ``controls.acoustic_damping.loss_factor`` [-].
 
         """
+        target = self._with_loss(value)
+        self._prepare_combos(target)
+        self._lookup(target, self._last_angle)
+
+    def _with_loss(self, value: float) -> Dict[str, Any]:
         value = REGISTRY['controls.acoustic_damping.loss_factor'].validate(value)
-        combo = self._combo_key(dict(self._controls, **{
-            'controls.acoustic_damping.enabled': True,
-            'controls.acoustic_damping.loss_factor': value}))
-        with self._lock:
-            known = combo in self._angle_dependent
-        if not known:
-            self._prepare(value, all_combinations=False)
-        # the variant the switch will use first is ready when this returns
-        self._lookup(dict(self._controls, **{'controls.acoustic_damping.enabled': True,
-                                             'controls.acoustic_damping.loss_factor': value}),
-                     self._last_angle)
+        return dict(self._controls, **{'controls.acoustic_damping.enabled': True,
+                                       'controls.acoustic_damping.loss_factor': value})
+
+    def _prepare_combos(self, controls: Mapping[str, Any]) -> None:
+        """Queue the variants of the loss factor of ``controls`` if they are new."""
+        combo = self._combo_key(controls)
+        if combo.damping and combo not in self._prepared:
+            self._prepare_background(combo.loss_factor)
+
+    def _prepare_background(self, loss: float) -> None:
+        """Request every variant of a new loss factor in the background."""
+        combos = [Combo(cavity, tubes, True, float(loss))
+                  for cavity in (True, False) for tubes in (True, False)]
+        if not self._switchable:
+            current = self._combo_key(self._with_loss(loss))
+            combos = [c for c in combos if c == current]
+        self._prepared.update(combos)
+        keys = [self.factory.key(c) for c in combos if not self.factory.dependent(c)]
+        keys += [VariantKey.of(c, j) for j in _grid_order(self.n_angles)
+                 for c in combos if self.factory.dependent(c)]
+        if self._background:
+            self.factory.request(keys)
+        else:
+            for key in keys:
+                self.factory.get(key)
+
+    def request(self, controls: Mapping[str, Any], wheel_angle: float = 0.0) -> Future:
+        """
+        Prepare a switch to ``controls`` in the background; return a future of readiness.
+
+        The future's result is True once :meth:`is_ready` holds for ``controls`` at
+        ``wheel_angle`` [rad] (a switch then needs no assembly); it raises
+        :class:`~tirecav_core.variants.VariantBuildError` when the variant could not be
+        built. Nothing is built in the calling thread.
+        """
+        merged = dict(self._controls)
+        merged.update(controls)
+        self._prepare_combos(merged)
+        combo = self._combo_key(merged)
+        factory = self.factory
+        if factory.dependent(combo) and self._missing_angle == 'nearest':
+            keys = factory.grid_keys(combo)
+            # nearest the wheel first; ready with the first one built
+            index = factory.angle_index(wheel_angle)
+            keys.sort(key=lambda k: abs(math.remainder(
+                (k.angle_index - index) * self.angle_step_rad, 2.0 * math.pi)))
+            return _first_of(factory.request(keys))
+        return _first_of(factory.request([factory.key(combo, wheel_angle)]))
 
     def _angle_index(self, angle_rad: float) -> int:
         """Return the nearest grid index of a wheel angle [rad]."""
-        return int(round(angle_rad / self.angle_step_rad)) % self.n_angles
+        return self.factory.angle_index(angle_rad)
 
     def _dependent(self, combo: tuple) -> bool:
-        """
-        Return whether a combination depends on the wheel angle (tubes, coupled).
-
-        Pure: ``_angle_dependent`` records the combinations already prepared (see
-        :meth:`prepare_loss_factor`) and is written by :meth:`_prepare` only.
-        """
-        return bool(combo[0] and combo[1] and self.n_angles > 1)
+        """Return whether a combination depends on the wheel angle (tubes, coupled)."""
+        return self.factory.dependent(combo)
 
     def _lookup(self, controls: Mapping[str, Any], angle_rad: float,
                 count: bool = False) -> Variant:
         """Return the variant of ``controls`` at a wheel angle (``count``: a step's)."""
         combo = self._combo_key(controls)
-        if not self._dependent(combo):
-            return self._variant_of(combo + (None,))
-        index = self._angle_index(angle_rad)
-        if self._missing_angle == 'nearest':
-            with self._lock:
-                hit = self._variants.get(combo + (index,))
-                if hit is None:
-                    hit = self._nearest_built(combo, angle_rad)
+        factory = self.factory
+        key = factory.key(combo, angle_rad)
+        if key.angle_index is not None and self._missing_angle == 'nearest':
+            hit = factory.built(key) or factory.nearest_built(combo, angle_rad)
             if hit is not None:
-                if hit.key[4] != index and count:
+                if hit.key.angle_index != key.angle_index and count:
                     self.grid_substitutions += 1
                     off = abs(math.remainder(angle_rad - hit.angle_rad, 2.0 * math.pi))
                     self.grid_substitution_max_deg = max(self.grid_substitution_max_deg,
                                                          math.degrees(off))
                 return hit
-        return self._variant_of(combo + (index,))
-
-    def _nearest_built(self, combo: tuple, angle_rad: float) -> Optional[Variant]:
-        """Return the built grid variant of ``combo`` nearest to ``angle_rad`` (lock held)."""
-        best, best_off = None, math.inf
-        for key, variant in self._variants.items():
-            if key[:4] == combo and key[4] is not None:
-                off = abs(math.remainder(angle_rad - variant.angle_rad, 2.0 * math.pi))
-                if off < best_off:
-                    best, best_off = variant, off
-        return best
+        return factory.get(key)
 
     def grid_progress(self, controls: Optional[Mapping[str, Any]] = None) -> Tuple[int, int]:
         """
@@ -511,12 +385,7 @@ class Simulator:
         """
         merged = dict(self._controls)
         merged.update(controls or {})
-        combo = self._combo_key(merged)
-        if not self._dependent(combo):
-            return 0, 0
-        with self._lock:
-            built = sum(1 for k in self._variants if k[:4] == combo and k[4] is not None)
-        return built, self.n_angles
+        return self.factory.grid_progress(self._combo_key(merged))
 
     def is_ready(self, controls: Mapping[str, Any], wheel_angle: float = 0.0) -> bool:
         """
@@ -531,15 +400,16 @@ class Simulator:
         combo = self._combo_key(merged)
         if self._dependent(combo) and self._missing_angle == 'nearest':
             return self.grid_progress(merged)[0] > 0
-        index = self._angle_index(wheel_angle) if self._dependent(combo) else None
-        with self._lock:
-            return combo + (index,) in self._variants
+        return self.factory.built(self.factory.key(combo, wheel_angle)) is not None
 
     @property
-    def variants(self) -> Mapping[tuple, Variant]:
+    def variants(self) -> Mapping[VariantKey, Variant]:
         """Return a snapshot of the variants built so far, by key."""
-        with self._lock:
-            return dict(self._variants)
+        return self.factory.variants
+
+    def close(self) -> None:
+        """Stop the background building (the simulator still steps what is built)."""
+        self.factory.close()
 
     # ------------------------------------------------------------------ controls
 
@@ -855,166 +725,31 @@ def _as_record(name: str, values: Any, n: Optional[int] = None) -> NDArray:
     return arr
 
 
-def _grid_order(n: int) -> List[int]:
-    """Return grid indices 0, 1, n-1, 2, n-2, ...: nearest to wheel angle 0 first."""
-    order = [0]
-    for k in range(1, n // 2 + 1):
-        order.append(k)
-        if n - k != k:
-            order.append(n - k)
-    return order
+def _first_of(futures: List[Future]) -> Future:
+    """Return a future that is True when the first of ``futures`` succeeds, else fails."""
+    out: Future = Future()
+    remaining = [len(futures)]
 
-
-def _digest(system) -> bytes:
-    """Return a digest of an AssembledSystem's matrices and labels (identical systems)."""
-    h = hashlib.sha256()
-    for k in ('M', 'C', 'K', 'K_loss', 'B', 'B_acc', 'Cx', 'D'):
-        a = np.ascontiguousarray(getattr(system, k), dtype=float)
-        h.update(str(a.shape).encode())
-        h.update(a.tobytes())
-    h.update('\n'.join(system.state_labels + system.input_names
-                       + system.output_names).encode())
-    return h.digest()
-
-
-#: Agreement of two assembled matrices entry by entry, relative to the geometric mean of
-#: the row and column scales (the entries of mirrored systems differ by rounding only).
-MIRROR_RTOL = 1e-9
-
-
-def mirror_partners(angles_deg, n_angles: int) -> Dict[int, Tuple[int, Tuple[int, ...]]]:
-    """
-    Pair the wheel-angle grid indices whose tube mouths are mirror images.
-
-    Parameters
-    ----------
-    angles_deg : sequence of float
-        Mouth angles th_j0 [deg] at wheel angle 0.
-    n_angles : int
-        Grid size; grid index k is the wheel angle ``2 pi k / n_angles``.
-
-    Returns
-    -------
-    dict
-        ``k -> (m, perm)``: the mouths at grid angle k reflected through the patch centre
-        (``th -> -th``) are the mouths at grid angle m, tube j at k landing on tube
-        ``perm[j]`` at m. Indices whose reflection is off the grid are absent.
-
-    """
-    th = np.deg2rad(np.asarray(list(angles_deg), dtype=float))
-    out: Dict[int, Tuple[int, Tuple[int, ...]]] = {}
-    if th.size == 0 or n_angles < 2 or not np.all(np.isfinite(th)):
-        return out
-    step = 2.0 * math.pi / n_angles
-    for k in range(n_angles):
-        reflected = -(th + k * step)
-        for i in range(th.size):
-            # tube 0 lands on tube i: th_0 + m step = -(th_0 + k step) - ... mod 2 pi
-            x = (reflected[0] - th[i]) / step
-            m = int(round(x))
-            if abs(x - m) > 1e-9:
-                continue
-            m %= n_angles
-            at_m = th + m * step
-            d = np.abs(np.angle(np.exp(1j * (reflected[:, None] - at_m[None, :]))))
-            hit = d < 1e-9
-            if np.all(hit.sum(axis=1) == 1) and np.all(hit.sum(axis=0) == 1):
-                out[k] = (m, tuple(int(j) for j in np.argmax(hit, axis=1)))
-                break
+    def done(f: Future) -> None:
+        if out.done():
+            return
+        if f.exception() is None:
+            try:
+                out.set_result(True)
+            except InvalidStateError:       # set by another callback meanwhile
+                pass
+            return
+        remaining[0] -= 1
+        if remaining[0] == 0:
+            try:
+                out.set_exception(f.exception())
+            except InvalidStateError:
+                pass
+    if not futures:
+        out.set_result(True)
+    for f in futures:
+        f.add_done_callback(done)
     return out
-
-
-def mirror_transform(source, target, perm: Tuple[int, ...]
-                     ) -> Optional[Tuple[NDArray, NDArray, NDArray]]:
-    """
-    Return the reflection that maps AssembledSystem ``source`` onto ``target``, or None.
-
-    ``x_target[i] = sign[i] x_source[idx[i]]``: a coordinate labelled ``...:sin...``
-    (sine-type shell and cavity coordinates, odd about the patch centre) changes sign,
-    tube ``perm[j]`` of the target is tube j of the source, every other coordinate is
-    kept. With ``T`` that signed permutation, the check is ``T M_s T^T = M_t`` (and C,
-    K, K_loss), ``T B_s = B_t`` (and B_acc), ``Cx_t = S Cx_s T^T`` and ``D_t = S D_s``
-    with one sign ``S`` per output, entry by entry to :data:`MIRROR_RTOL`.
-
-    Returns
-    -------
-    idx, sign : ndarray, shape (n,)
-        The signed permutation.
-    out_sign : ndarray, shape (n_out,)
-        ``S``.
-
-    """
-    if (source.input_names != target.input_names
-            or source.output_names != target.output_names):
-        return None
-    tube_of = {int(p): j for j, p in enumerate(perm)}        # target tube -> source tube
-    index = {label: i for i, label in enumerate(source.state_labels)}
-    idx = np.empty(len(target.state_labels), dtype=np.int64)
-    sign = np.ones(len(target.state_labels))
-    for i, label in enumerate(target.state_labels):
-        parts = label.split(':')
-        if parts[0] == 't' and len(parts) > 1 and parts[1].isdigit():
-            j = tube_of.get(int(parts[1]))
-            if j is None:
-                return None
-            parts[1] = str(j)
-        j = index.get(':'.join(parts))
-        if j is None:
-            return None
-        idx[i] = j
-        if 'sin' in parts:
-            sign[i] = -1.0
-    if len(set(idx.tolist())) != idx.size or idx.size != len(source.state_labels):
-        return None
-    for name in ('M', 'C', 'K', 'K_loss'):
-        a = getattr(source, name)[np.ix_(idx, idx)] * np.outer(sign, sign)
-        if not _agree(a, getattr(target, name)):
-            return None
-    for name in ('B', 'B_acc'):
-        if not _agree(sign[:, None] * getattr(source, name)[idx], getattr(target, name)):
-            return None
-    cx = source.Cx[:, idx] * sign[None, :]
-    out_sign = np.ones(cx.shape[0])
-    for o in range(cx.shape[0]):
-        row_s = np.concatenate([cx[o], source.D[o]])
-        row_t = np.concatenate([target.Cx[o], target.D[o]])
-        if not _agree(row_s[None], row_t[None]):
-            if not _agree(-row_s[None], row_t[None]):
-                return None
-            out_sign[o] = -1.0
-    return idx, sign, out_sign
-
-
-def _agree(a: NDArray, b: NDArray) -> bool:
-    """Return whether two matrices agree entry by entry to :data:`MIRROR_RTOL`."""
-    if a.shape != b.shape:
-        return False
-    if a.size == 0:
-        return True
-    mag = np.maximum(np.abs(a), np.abs(b))
-    scale = np.sqrt(mag.max(axis=1)[:, None] * mag.max(axis=0)[None, :])
-    return bool(np.all(np.abs(a - b) <= MIRROR_RTOL * scale))
-
-
-def mirror_modal(modal: ModalStateSpace, idx: NDArray, sign: NDArray, out_sign: NDArray,
-                 state_labels) -> ModalStateSpace:
-    """
-    Return the modal system of the reflected assembly (:func:`mirror_transform`).
-
-    With ``T`` the signed permutation and ``T1 = diag(T, T)`` on the first-order state
-    ``[z; v]``: ``V' = T1 V``, ``W' = W T1^T``, ``S_static' = T1 S_static``,
-    ``G2' = T G2``, ``G3' = T G3``, ``c' = S c``, ``D' = S D``; the eigenvalues and the
-    modal input matrix ``b = W Bs`` are unchanged.
-    """
-    n = idx.size
-    idx1 = np.concatenate([idx, idx + n])
-    sign1 = np.concatenate([sign, sign])
-    return replace(modal, V=sign1[:, None] * modal.V[idx1], W=modal.W[:, idx1] * sign1[None, :],
-                   S_static=sign1[:, None] * modal.S_static[idx1],
-                   G2=sign[:, None] * modal.G2[idx], G3=sign[:, None] * modal.G3[idx],
-                   c=out_sign[:, None] * modal.c, D=out_sign[:, None] * modal.D,
-                   b=modal.b.copy(), lam=modal.lam.copy(), state_labels=tuple(state_labels),
-                   _cache=OrderedDict(), _lock=threading.Lock())
 
 
 def map_state(old: ModalStateSpace, new: ModalStateSpace, q: NDArray, u: NDArray,

@@ -11,6 +11,7 @@ from tirecav_core.parameters import ModelConfig
 from tirecav_core.simulation import (map_state, mirror_partners, mirror_transform,
                                      SILENT_RTOL, Simulator, STATUSES)
 from tirecav_core.statespace import ModalStateSpace
+from tirecav_core.variants import VariantFactory
 
 FS = 10000.0
 
@@ -369,13 +370,13 @@ def test_nearest_missing_angle_uses_a_built_angle_instead_of_building(config):
         Simulator(config, missing_angle='wait')
 
 
-class _FailingGridSimulator(Simulator):
-    """A Simulator whose background builder meets a failure that is not a TirecavError."""
+class _FailingGridFactory(VariantFactory):
+    """A factory whose background builder meets a failure that is not a TirecavError."""
 
-    def _variant_of(self, key, model=None):
-        if key[4] == 1 and threading.current_thread().name == 'tirecav-variants':
+    def _build(self, key):
+        if key.angle_index == 1 and threading.current_thread().name == 'tirecav-variants':
             raise RuntimeError('injected failure')
-        return super()._variant_of(key, model)
+        return super()._build(key)
 
 
 def test_background_builder_survives_any_failure(config):
@@ -388,7 +389,7 @@ def test_background_builder_survives_any_failure(config):
     failed one builds it on its own thread.
     """
     cfg = config.with_values({'controls.secondary_cavities.enabled': True})
-    sim = _FailingGridSimulator(cfg, switchable=False)
+    sim = Simulator(cfg, switchable=False, factory=_FailingGridFactory(cfg))
     assert sim.wait_ready(300.0)
     failed = [key for key, _ in sim.background_errors]
     assert [k[4] for k in failed] == [1]

@@ -7,6 +7,14 @@ import pytest
 from ros_harness import next_domain_id, NodeProcess, Ros, ros_env, SMALL, write_params
 
 
+@pytest.fixture(autouse=True)
+def variant_store(tmp_path, monkeypatch):
+    """Give every test an empty variant store (nodes in this process and children)."""
+    path = tmp_path / 'variants'
+    monkeypatch.setenv('TIRECAV_VARIANT_CACHE', str(path))
+    return path
+
+
 @pytest.fixture
 def domain_id() -> int:
     """Return this test's own ROS_DOMAIN_ID."""

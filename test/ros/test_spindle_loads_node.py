@@ -221,13 +221,14 @@ def test_docs_parameter_table_is_current():
     assert rows(text[begin:end]) == rows(parameter_table())
 
 
-def test_statistics_count_suspected_drops_from_stamps():
+def test_statistics_count_every_missing_sample_from_stamps():
     """
-    At 1 kHz, skipping 3 samples then 1 sample gives 4 suspected drops; a gap gives none.
+    At 1 kHz, skipping 3 samples, then 1, then a 200 ms gap: 3 + 1 + 199 missing.
 
-    The running median of the intervals is 1 ms; an interval of 4 ms is 3 missing
-    samples, one of 2 ms is 1; 200 ms exceeds max_gap_s = 50 ms and is a gap. Samples
-    rejected for their stamp do not enter the intervals.
+    The period estimate is 1 ms; an interval of 4 ms is 3 missing samples, one of 2 ms
+    is 1, and the 200 ms interval (beyond max_gap_s = 50 ms: the simulator resets) is
+    199 more: a gap's samples are counted whatever its length (issue: honest
+    accounting). Samples rejected for their stamp do not enter the intervals.
     """
     st = InputStatistics(max_gap_s=0.05)
     ms = 1_000_000
@@ -237,11 +238,35 @@ def test_statistics_count_suspected_drops_from_stamps():
         st.record(s, 'ok', 1000)
     st.record(228 * ms, 'rejected_stamp', 1000, 'repeated')
     st.record(229 * ms, 'ok', 1000)
-    assert st.suspected_drops == 3 + 1
-    assert st.median_interval_s == 1e-3
+    assert st.missing_samples == 3 + 1 + 199
+    assert list(st.missing_events) == [(19 * ms, 23 * ms, 3), (25 * ms, 27 * ms, 1),
+                                       (27 * ms, 227 * ms, 199)]
+    assert st.period_s == 1e-3
     assert st.counts['rejected_stamp'] == 1 and st.rejected == 1
     assert st.last_rejection == 'rejected_stamp: repeated'
     assert st.taken == len(stamps) + 1
+
+
+def test_statistics_count_losses_from_the_first_sample_and_under_heavy_loss():
+    """
+    Two of every three samples lost from the start of a 1 kHz stream are all counted.
+
+    Received: every third sample, plus one consecutive pair in every ten received (the
+    base cluster at the true period, 1 ms). A plain median of the intervals would be
+    3 ms and count nothing; the base-cluster estimate keeps 1 ms. The first intervals,
+    seen before any estimate, are judged once it exists.
+    """
+    st = InputStatistics(max_gap_s=0.05)
+    ms = 1_000_000
+    stamps, k = [], 0
+    for i in range(300):
+        stamps.append(k * ms)
+        k += 1 if i % 10 == 9 else 3
+    for s in stamps:
+        st.record(s, 'ok', 1000)
+    sent = stamps[-1] // ms + 1
+    assert st.period_s == 1e-3
+    assert st.missing_samples == sent - len(stamps)
 
 
 def test_statistics_loss_of_contact_events_and_step_times():
@@ -517,8 +542,9 @@ def test_bad_input_is_diagnosed_and_never_published(ros, small_params):
 
     The four rejected samples yield no wrench; every other sample yields one, in order,
     finite; the diagnostics count 2 non-finite, 2 stamp rejections, 1 gap, 1 loss-of-
-    contact event over 3 samples, 3 suspected drops (a 4 ms interval in a 1 ms stream),
-    a non-finite hub displacement and a joint-state message without the wheel joint.
+    contact event over 3 samples, 3 + 199 missing samples (a 4 ms interval in a 1 ms
+    stream, and the 200 ms gap: its samples are missing too, whatever its length), a
+    non-finite hub displacement and a joint-state message without the wheel joint.
     """
     from diagnostic_msgs.msg import DiagnosticStatus
     node = in_process_node(ros, 'diagnostics_period_s:=0.1', params=[small_params])
@@ -552,7 +578,8 @@ def test_bad_input_is_diagnosed_and_never_published(ros, small_params):
     expected = {'status.rejected_nonfinite': '2', 'status.rejected_stamp': '2',
                 'inputs_rejected': '4', 'outputs_published': str(len(accepted)),
                 'gaps': '1', 'loss_of_contact_events': '1', 'loss_of_contact_samples': '3',
-                'suspected_drops': '3', 'hub_rejected_nonfinite': '1', 'joint_missing': '1'}
+                'missing_samples': '202', 'suspected_drops': '202',
+                'hub_rejected_nonfinite': '1', 'joint_missing': '1'}
     assert {k: values[k] for k in expected} == expected
     assert values['last_rejection'].startswith('rejected_stamp')
     levels = {st.level for msg in ros.diagnostics for st in msg.status}

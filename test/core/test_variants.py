@@ -1,0 +1,140 @@
+"""Tests of tirecav_core.variants: keys, the on-disk store, the builder process."""
+
+import os
+
+import numpy as np
+import pytest
+
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.variants import (Combo, scope_of, VariantBuildError, VariantFactory,
+                                   VariantKey, VariantStore)
+
+#: The small model of test_simulation.py: same code path, builds in about a second.
+SMALL = {'model.structure_fmax_hz': 500.0, 'model.cavity_fmax_hz': 900.0,
+         'reduction.fmax_hz': 600.0, 'reduction.angle_step_deg': 90.0,
+         'controls.secondary_cavities.enabled': True}
+TUBES = Combo(True, True, False, None)
+F = np.linspace(10.0, 500.0, 60)
+
+
+@pytest.fixture(scope='module')
+def config():
+    """Return the small configuration with the tubes on."""
+    return ModelConfig.default().with_values(SMALL)
+
+
+@pytest.fixture(scope='module')
+def reference(config):
+    """Return the grid of the tubes built in this thread, without a store."""
+    factory = VariantFactory(config)
+    return {k: factory.get(k) for k in factory.grid_keys(TUBES)}
+
+
+class _CountingFactory(VariantFactory):
+    """A factory that counts the variants it assembles itself."""
+
+    builds = 0
+
+    def _build(self, key):
+        type(self).builds += 1
+        return super()._build(key)
+
+
+def assert_same_variant(a, b):
+    """Two builds of one variant: equal FRFs and preloads."""
+    # Same code, same single-threaded LAPACK: equal to rounding (1e-12 of the largest
+    # entry allows for a different summation order in a reloaded array).
+    Ha, Hb = a.modal.frf(F), b.modal.frf(F)
+    assert np.max(np.abs(Ha - Hb)) <= 1e-12 * np.max(np.abs(Hb))
+    np.testing.assert_allclose(a.preload, b.preload, rtol=1e-12, atol=0.0)
+    assert a.angle_rad == b.angle_rad and a.modal.state_labels == b.modal.state_labels
+
+
+def test_key_names_and_json_round_trip():
+    """A key has one file name and survives JSON; the combination is its first four."""
+    key = VariantKey(True, False, True, 0.03, None)
+    assert key.name() == '101_0.03_none'
+    assert VariantKey.from_json(key.to_json()) == key
+    grid = VariantKey.of(TUBES, 5)
+    assert grid.combo == TUBES and grid[:4] == tuple(TUBES) and grid.name() == '110_none_a5'
+
+
+def test_scope_follows_the_model_not_the_node_plumbing(config):
+    """The store scope changes with the tire, not with frame_id or the run-time controls."""
+    base = scope_of(config, 'deformed')
+    assert scope_of(config.with_values({'frame_id': 'x', 'qos_depth': 10}), 'deformed') == base
+    assert scope_of(config.with_values({'cavity.enabled': False}), 'deformed') == base
+    assert scope_of(config.with_values({'tire.width': 0.205}), 'deformed') != base
+    assert scope_of(config, 'free') != base
+
+
+def test_store_round_trip_maps_the_eigenvectors(config, reference, tmp_path):
+    """A stored variant loads equal to the built one; V and W are read-only maps."""
+    factory = VariantFactory(config, store=VariantStore(str(tmp_path)))
+    key = VariantKey.of(TUBES, 0)
+    loaded = factory.get(key)
+    assert_same_variant(loaded, reference[key])
+    assert isinstance(loaded.modal.V, np.memmap) and not loaded.modal.V.flags.writeable
+    assert factory.store.contains(factory.scope, key)
+    again = VariantStore(str(tmp_path)).load(factory.scope, key)
+    assert_same_variant(again, reference[key])
+
+
+def test_a_second_factory_loads_instead_of_building(config, tmp_path):
+    """Everything the first factory built, a second one on the same store only loads."""
+    store = VariantStore(str(tmp_path))
+    _CountingFactory.builds = 0
+    first = _CountingFactory(config, store=store)
+    for key in first.grid_keys(TUBES):
+        first.get(key)
+    assert _CountingFactory.builds == 4
+    second = _CountingFactory(config, store=VariantStore(str(tmp_path)))
+    for key in second.grid_keys(TUBES):
+        second.get(key)
+    assert _CountingFactory.builds == 4
+
+
+def test_builder_process_builds_the_grid_equal_to_this_thread(config, reference):
+    """
+    builder='process': every requested key arrives through the store, as built here.
+
+    The process builds in the order given; half the 90 deg grid is reflections there too.
+    """
+    factory = VariantFactory(config, builder='process')
+    try:
+        keys = factory.grid_keys(TUBES)
+        futures = factory.request(keys)
+        assert factory.wait_ready(300.0)
+        for key, future in zip(keys, futures):
+            assert_same_variant(future.result(), reference[key])
+            assert factory.built(key) is future.result()
+        assert factory.request(keys[:1])[0].result() is futures[0].result()
+        root = factory.store.root
+    finally:
+        factory.close()
+    assert not os.path.exists(root), 'the temporary store outlived the factory'
+
+
+def test_a_builder_process_that_dies_fails_its_keys_and_is_restarted(
+        config, reference, tmp_path):
+    """Killed mid-queue, its unanswered keys fail with the reason; a new request works."""
+    factory = VariantFactory(config, store=VariantStore(str(tmp_path)), builder='process')
+    try:
+        keys = factory.grid_keys(TUBES)
+        futures = factory.request(keys)
+        factory._process._proc.kill()
+        factory.wait_ready(60.0)
+        failed = [f for f in futures if f.exception() is not None]
+        for f in failed:
+            with pytest.raises(VariantBuildError, match='builder process ended'):
+                f.result()
+        assert len(failed) == len(factory.background_errors)
+        # failed keys may be asked for again: a new process builds them
+        retry = VariantFactory(config, store=factory.store, builder='process')
+        try:
+            for key, future in zip(keys, retry.request(keys)):
+                assert_same_variant(future.result(timeout=300.0), reference[key])
+        finally:
+            retry.close()
+    finally:
+        factory.close()

@@ -1,0 +1,89 @@
+"""
+The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder='process'``).
+
+``python -m tirecav_core.variant_builder`` reads JSON lines on standard input: first
+``{"config": values, "case": case, "store": root}``, then any number of ``{"keys":
+[key, ...]}``; it builds each key into the store and answers ``{"done": key}`` or
+``{"error": key, "message": text}`` on standard output, one line each, in the order it
+finishes them. It runs at the lowest CPU priority. A key that another process is
+building (its store lock is taken) is put back at the end of the queue, so several
+builders of one configuration (the four wheels of a car) share the work instead of
+waiting for each other; the last keys are waited for. It ends when its standard input
+closes (the factory closed, or the process that started it ended).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import json
+import os
+import sys
+import threading
+from typing import Deque
+
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.variants import VariantFactory, VariantKey, VariantStore
+
+
+def main() -> int:
+    """Run the builder loop (see the module docstring); return the exit status."""
+    try:
+        os.nice(19)
+    except OSError:
+        pass
+    stdin, stdout = sys.stdin, sys.stdout
+    first = stdin.readline()
+    if not first:
+        return 0
+    init = json.loads(first)
+    factory = VariantFactory(ModelConfig.from_params(init['config']), init['case'],
+                             store=VariantStore(init['store']))
+    queue: Deque[VariantKey] = deque()
+    ready = threading.Condition()
+    closed = [False]
+
+    def read() -> None:
+        for line in stdin:
+            try:
+                keys = [VariantKey.from_json(k) for k in json.loads(line)['keys']]
+            except (ValueError, KeyError, TypeError):
+                continue
+            with ready:
+                queue.extend(keys)
+                ready.notify()
+        with ready:
+            closed[0] = True
+            ready.notify()
+
+    threading.Thread(target=read, daemon=True).start()
+    deferred = 0
+    while True:
+        with ready:
+            while not queue and not closed[0]:
+                ready.wait()
+            if closed[0]:
+                return 0
+            key = queue.popleft()
+            others = len(queue)
+        try:
+            # a key another builder holds goes to the back while there is other work
+            variant = factory.try_get(key) if others > deferred else factory.get(key)
+        except Exception as exc:        # report and go on with the rest of the queue
+            answer = {'error': key.to_json(), 'message': f'{type(exc).__name__}: {exc}'}
+        else:
+            if variant is None:
+                with ready:
+                    queue.append(key)
+                deferred += 1
+                continue
+            answer = {'done': key.to_json()}
+        deferred = 0
+        try:
+            stdout.write(json.dumps(answer) + '\n')
+            stdout.flush()
+        except (BrokenPipeError, OSError):
+            return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

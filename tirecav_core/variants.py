@@ -1,0 +1,928 @@
+"""
+Control variants of the reduced modal model: keys, building, an on-disk store.
+
+A *variant* is the reduced modal system (:class:`~tirecav_core.statespace.ModalStateSpace`)
+of one combination of the run-time controls (cavity coupled, secondary cavities,
+acoustic damping with its loss factor) and, when the tubes open into a coupled cavity,
+of one wheel angle of a grid (the mouths turn with the wheel while the patch stays
+where it is). :class:`VariantFactory` builds them (assembly, eigen-decomposition,
+reduction), by reflection where the grid allows it (:func:`mirror_transform`), and
+keeps them; :meth:`VariantFactory.request` builds in the background and returns
+futures.
+
+Where the background work runs matters to a real-time stream in the same process: an
+assembly is mostly interpreter work, and a thread doing it takes the interpreter lock
+from the thread that steps the model, whatever its CPU priority. ``builder='process'``
+builds in a separate process (``python -m tirecav_core.variant_builder``, lowest CPU
+priority), which hands each variant back through a :class:`VariantStore` on disk: the
+stepping process only maps the finished arrays into memory. The store is keyed by the
+configuration and by the code that builds, so every process with the same tire (the four
+wheels of a car, the next start of a node) shares what any of them built, each variant
+built once under a file lock.
+"""
+
+from __future__ import annotations
+
+from collections import deque, OrderedDict
+from concurrent.futures import Future
+from dataclasses import dataclass, replace
+import fcntl
+import functools
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from typing import (Any, Deque, Dict, Iterable, List, Mapping, NamedTuple, Optional,
+                    Tuple)
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tirecav_core.errors import TirecavError
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.statespace import ModalStateSpace
+
+#: Modes whose largest output contribution is below this share of the channel's response
+#: keep their state but no output row (``ModalStateSpace.reduce(rtol=...)``).
+SILENT_RTOL = 1e-6
+
+#: Version of the store's layout; part of every store scope.
+STORE_FORMAT = 1
+
+#: Parameters that never change a variant (node plumbing): left out of the store scope.
+NODE_ONLY = ('wheel_joint', 'frame_id', 'max_gap_s', 'qos_depth', 'qos_history',
+             'diagnostics_period_s', 'variant_cache_dir', 'cavity.enabled',
+             'controls.secondary_cavities.enabled', 'controls.acoustic_damping.enabled',
+             'controls.acoustic_damping.loss_factor')
+
+#: Arrays of a ModalStateSpace kept in the store (V and W, the large ones, are mapped).
+_ARRAYS = ('lam', 'weight', 'b', 'c', 'D', 'V', 'W', 'S_static', 'G2', 'G3')
+_MAPPED = ('V', 'W')
+
+
+class VariantBuildError(TirecavError):
+    """A variant could not be built (the message names the variant and the cause)."""
+
+
+class Combo(NamedTuple):
+    """One combination of the run-time controls."""
+
+    cavity: bool
+    tubes: bool
+    damping: bool
+    #: Acoustic loss factor [-] when ``damping``, else None.
+    loss_factor: Optional[float]
+
+
+class VariantKey(NamedTuple):
+    """A combination of the run-time controls and, for a turning one, its grid angle."""
+
+    cavity: bool
+    tubes: bool
+    damping: bool
+    #: Acoustic loss factor [-] when ``damping``, else None.
+    loss_factor: Optional[float]
+    #: Index into the wheel-angle grid (angle ``index * 2 pi / n_angles``), or None for
+    #: a combination that does not depend on the wheel angle.
+    angle_index: Optional[int]
+
+    @classmethod
+    def of(cls, combo: Combo, angle_index: Optional[int] = None) -> 'VariantKey':
+        """Return the key of ``combo`` at grid index ``angle_index``."""
+        return cls(*combo, angle_index)
+
+    @property
+    def combo(self) -> Combo:
+        """Return the control combination."""
+        return Combo(self.cavity, self.tubes, self.damping, self.loss_factor)
+
+    def name(self) -> str:
+        """Return a file-system name of the key (e.g. ``110_0.03_a5``)."""
+        flags = ''.join('1' if f else '0' for f in (self.cavity, self.tubes, self.damping))
+        loss = 'none' if self.loss_factor is None else repr(float(self.loss_factor))
+        angle = 'none' if self.angle_index is None else f'a{int(self.angle_index)}'
+        return f'{flags}_{loss}_{angle}'
+
+    def to_json(self) -> list:
+        """Return the key as a JSON list."""
+        return [bool(self.cavity), bool(self.tubes), bool(self.damping),
+                None if self.loss_factor is None else float(self.loss_factor),
+                None if self.angle_index is None else int(self.angle_index)]
+
+    @classmethod
+    def from_json(cls, value: list) -> 'VariantKey':
+        """Return the key of :meth:`to_json`."""
+        cavity, tubes, damping, loss, index = value
+        return cls(bool(cavity), bool(tubes), bool(damping),
+                   None if loss is None else float(loss), None if index is None else int(index))
+
+
+@dataclass(frozen=True)
+class Variant:
+    """
+    One built control variant.
+
+    Attributes
+    ----------
+    key : VariantKey
+        Its controls and grid angle.
+    angle_rad : float
+        Wheel angle the model was built at [rad].
+    modal : ModalStateSpace
+        Reduced continuous modal system.
+    preload : ndarray, shape (6,)
+        Static wrench of the model [N, N m].
+
+    """
+
+    key: VariantKey
+    angle_rad: float
+    modal: ModalStateSpace
+    preload: NDArray
+
+
+def combo_of(controls: Mapping[str, Any]) -> Combo:
+    """Return the combination of a mapping of the four run-time controls."""
+    damping = bool(controls['controls.acoustic_damping.enabled'])
+    loss = float(controls['controls.acoustic_damping.loss_factor']) if damping else None
+    return Combo(bool(controls['cavity.enabled']),
+                 bool(controls['controls.secondary_cavities.enabled']), damping, loss)
+
+
+# ---------------------------------------------------------------------------- the store
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """Return a digest of the code and data that build variants (this package's files)."""
+    root = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for folder, dirs, files in sorted(os.walk(root)):
+        dirs[:] = sorted(d for d in dirs if d != '__pycache__')
+        for name in sorted(files):
+            if name.endswith(('.py', '.yaml', '.csv')):
+                path = os.path.join(folder, name)
+                h.update(os.path.relpath(path, root).encode())
+                with open(path, 'rb') as f:
+                    h.update(f.read())
+    h.update(f'numpy {np.__version__}'.encode())
+    return h.hexdigest()
+
+
+def scope_of(config: ModelConfig, case: str) -> str:
+    """
+    Return the store scope of a configuration: a digest of what shapes its variants.
+
+    Every parameter but :data:`NODE_ONLY`, the case, the reduction tolerance, the store
+    format and :func:`code_digest` enter it, so a changed tire or a changed build never
+    reads a stale variant.
+    """
+    values = {k: (list(v) if isinstance(v, (list, tuple)) else v)
+              for k, v in sorted(config.values.items()) if k not in NODE_ONLY}
+    text = json.dumps({'values': values, 'case': case, 'silent_rtol': SILENT_RTOL,
+                       'format': STORE_FORMAT, 'code': code_digest()}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def default_store_root() -> str:
+    """
+    Return the default store folder.
+
+    ``$TIRECAV_VARIANT_CACHE`` when set, else ``$ROS_HOME/tirecav/variants`` (ROS_HOME
+    defaulting to ``~/.ros``, as for ROS logs).
+    """
+    if os.environ.get('TIRECAV_VARIANT_CACHE'):
+        return os.environ['TIRECAV_VARIANT_CACHE']
+    ros_home = os.environ.get('ROS_HOME') or os.path.join(os.path.expanduser('~'), '.ros')
+    return os.path.join(ros_home, 'tirecav', 'variants')
+
+
+class VariantStore:
+    """
+    Built variants on disk, one folder per store scope and key; safe across processes.
+
+    Each variant is a folder of ``.npy`` arrays and a ``meta.json``, written to a
+    temporary name and renamed into place, so a reader sees a variant whole or not at
+    all. The eigenvector arrays (``V``, ``W``, most of a variant's size) are mapped
+    read-only on load: processes that load the same variant share its pages, which the
+    kernel may drop and read again. :meth:`lock` serialises the building of one key
+    across processes (``fcntl.flock``).
+
+    Parameters
+    ----------
+    root : str
+        Folder of the store (created when missing).
+
+    """
+
+    def __init__(self, root: str) -> None:
+        self.root = os.path.abspath(root)
+        try:
+            os.makedirs(self.root, exist_ok=True)
+        except OSError as exc:
+            raise TirecavError(f'variant store {self.root!r}: {exc.strerror}') from None
+
+    def path(self, scope: str, key: VariantKey) -> str:
+        """Return the folder of ``key`` in ``scope``."""
+        return os.path.join(self.root, scope, key.name())
+
+    def contains(self, scope: str, key: VariantKey) -> bool:
+        """Return whether ``key`` is stored."""
+        return os.path.isfile(os.path.join(self.path(scope, key), 'meta.json'))
+
+    def load(self, scope: str, key: VariantKey) -> Optional[Variant]:
+        """Return the stored variant ``key``, or None when it is not stored (or unreadable)."""
+        folder = self.path(scope, key)
+        try:
+            with open(os.path.join(folder, 'meta.json'), encoding='utf-8') as f:
+                meta = json.load(f)
+            arrays = {name: np.load(os.path.join(folder, f'{name}.npy'),
+                                    mmap_mode='r' if name in _MAPPED else None)
+                      for name in _ARRAYS}
+            preload = np.load(os.path.join(folder, 'preload.npy'))
+        except (OSError, ValueError, KeyError):
+            return None
+        modal = ModalStateSpace(state_labels=tuple(meta['state_labels']),
+                                input_names=tuple(meta['input_names']),
+                                output_names=tuple(meta['output_names']),
+                                fmax_hz=float(meta['fmax_hz']), **arrays)
+        return Variant(key=key, angle_rad=float(meta['angle_rad']), modal=modal,
+                       preload=preload)
+
+    def save(self, scope: str, variant: Variant) -> None:
+        """Store ``variant`` (a no-op when another process stored it first)."""
+        final = self.path(scope, variant.key)
+        if self.contains(scope, variant.key):
+            return
+        os.makedirs(os.path.dirname(final), exist_ok=True)
+        tmp = tempfile.mkdtemp(prefix='.tmp-', dir=os.path.dirname(final))
+        try:
+            modal = variant.modal
+            for name in _ARRAYS:
+                np.save(os.path.join(tmp, f'{name}.npy'), np.asarray(getattr(modal, name)))
+            np.save(os.path.join(tmp, 'preload.npy'), np.asarray(variant.preload))
+            meta = {'key': variant.key.to_json(), 'angle_rad': variant.angle_rad,
+                    'state_labels': list(modal.state_labels),
+                    'input_names': list(modal.input_names),
+                    'output_names': list(modal.output_names),
+                    'fmax_hz': float(modal.fmax_hz)}
+            with open(os.path.join(tmp, 'meta.json'), 'w', encoding='utf-8') as f:
+                json.dump(meta, f)
+            try:
+                os.rename(tmp, final)
+            except OSError:         # stored by another process meanwhile
+                if not self.contains(scope, variant.key):
+                    raise
+        finally:
+            if os.path.isdir(tmp):
+                shutil.rmtree(tmp, ignore_errors=True)
+
+    def lock(self, scope: str, key: VariantKey, blocking: bool = True) -> Optional['_FileLock']:
+        """
+        Take the building lock of ``key``; return it (a context manager) or None.
+
+        With ``blocking=False``, None means another process holds it (it is building).
+        """
+        os.makedirs(os.path.join(self.root, scope), exist_ok=True)
+        lock = _FileLock(os.path.join(self.root, scope, key.name() + '.lock'))
+        return lock if lock.acquire(blocking) else None
+
+
+class _FileLock:
+    """An exclusive ``flock`` on a file, released by :meth:`release` or on exit."""
+
+    def __init__(self, path: str) -> None:
+        self._fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+
+    def acquire(self, blocking: bool) -> bool:
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+        except BlockingIOError:
+            os.close(self._fd)
+            self._fd = -1
+            return False
+        return True
+
+    def release(self) -> None:
+        if self._fd >= 0:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = -1
+
+    def __enter__(self) -> '_FileLock':
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.release()
+
+
+# ---------------------------------------------------------------------------- the factory
+
+class VariantFactory:
+    """
+    Builds, keeps and hands out the control variants of one configuration.
+
+    Parameters
+    ----------
+    config : ModelConfig
+        The configuration; read: ``reduction.fmax_hz``, ``reduction.angle_step_deg``,
+        ``controls.secondary_cavities.angles_deg`` and the model.
+    case : str
+        ``deformed`` or ``free`` (as :func:`tirecav_core.model.build_model`).
+    store : VariantStore, optional
+        Where built variants are kept across processes; variants found there are
+        loaded instead of built.
+    builder : str
+        Where :meth:`request` builds: ``thread`` (a background thread of this process,
+        lowest CPU priority) or ``process`` (a separate process, which needs no store:
+        without one it uses a temporary store removed by :meth:`close`).
+
+    Notes
+    -----
+    A combination depends on the wheel angle when its tubes open into a coupled cavity
+    and the grid has more than one angle; its variants are built on ``n = ceil(360 /
+    reduction.angle_step_deg)`` equally spaced angles. Variants of identical assembled
+    systems share one modal system; half of a grid is made by reflection of the other
+    half (:func:`mirror_partners`).
+
+    """
+
+    def __init__(self, config: ModelConfig, case: str = 'deformed', *,
+                 store: Optional[VariantStore] = None, builder: str = 'thread') -> None:
+        if builder not in ('thread', 'process'):
+            raise ValueError(f"builder: expected 'thread' or 'process', got {builder!r}")
+        self.config = config
+        self.case = case
+        values = config.values
+        self.fmax_hz = float(values['reduction.fmax_hz'])
+        step = float(values['reduction.angle_step_deg'])
+        self.n_angles = int(math.ceil(360.0 / step - 1e-9))
+        self.angle_step_rad = 2.0 * math.pi / self.n_angles
+        self._mirror = mirror_partners(config.secondary_cavities.angles_deg, self.n_angles)
+        self._own_store = None
+        if store is None and builder == 'process':
+            store = self._own_store = VariantStore(tempfile.mkdtemp(prefix='tirecav-variants-'))
+        self.store = store
+        self.scope = scope_of(config, case) if store is not None else ''
+        self._builder_kind = builder
+        self._lock = threading.Lock()
+        self._variants: Dict[VariantKey, Variant] = {}
+        self._modal_by_digest: Dict[bytes, ModalStateSpace] = {}
+        self._futures: Dict[VariantKey, Future] = {}
+        self._queue: Deque[VariantKey] = deque()
+        self._thread: Optional[threading.Thread] = None
+        self._process: Optional[_BuilderProcess] = None
+        self._closed = False
+        #: ``(key, message)`` of every background build that failed.
+        self.background_errors: List[Tuple[VariantKey, str]] = []
+        #: Keys built by reflection of their mirror partner.
+        self.mirrored: List[VariantKey] = []
+
+    # ------------------------------------------------------------------ keys
+
+    def dependent(self, combo: Tuple) -> bool:
+        """Return whether a combination depends on the wheel angle (tubes, coupled)."""
+        return bool(combo[0] and combo[1] and self.n_angles > 1)
+
+    def angle_index(self, angle_rad: float) -> int:
+        """Return the nearest grid index of a wheel angle [rad]."""
+        return int(round(angle_rad / self.angle_step_rad)) % self.n_angles
+
+    def key(self, combo: Tuple, angle_rad: float = 0.0) -> VariantKey:
+        """Return the key of ``combo`` at the grid angle nearest ``angle_rad`` [rad]."""
+        combo = Combo(*combo)
+        index = self.angle_index(angle_rad) if self.dependent(combo) else None
+        return VariantKey.of(combo, index)
+
+    def grid_keys(self, combo: Tuple) -> List[VariantKey]:
+        """Return the grid keys of a turning ``combo``, nearest wheel angle 0 first."""
+        combo = Combo(*combo)
+        if not self.dependent(combo):
+            return [VariantKey.of(combo)]
+        return [VariantKey.of(combo, j) for j in _grid_order(self.n_angles)]
+
+    # ------------------------------------------------------------------ lookups
+
+    def built(self, key: VariantKey) -> Optional[Variant]:
+        """Return the variant of ``key`` if it is built in this process, else None."""
+        with self._lock:
+            return self._variants.get(key)
+
+    @property
+    def variants(self) -> Mapping[VariantKey, Variant]:
+        """Return a snapshot of the variants built so far, by key."""
+        with self._lock:
+            return dict(self._variants)
+
+    def nearest_built(self, combo: Tuple, angle_rad: float) -> Optional[Variant]:
+        """Return the built grid variant of ``combo`` nearest to ``angle_rad``, or None."""
+        combo = tuple(combo)
+        best, best_off = None, math.inf
+        with self._lock:
+            candidates = [v for k, v in self._variants.items()
+                          if k[:4] == combo and k.angle_index is not None]
+        for variant in candidates:
+            off = abs(math.remainder(angle_rad - variant.angle_rad, 2.0 * math.pi))
+            if off < best_off:
+                best, best_off = variant, off
+        return best
+
+    def grid_progress(self, combo: Tuple) -> Tuple[int, int]:
+        """Return ``(built, total)`` grid angles of ``combo``; ``(0, 0)`` if not turning."""
+        combo = tuple(combo)
+        if not self.dependent(combo):
+            return 0, 0
+        with self._lock:
+            built = sum(1 for k in self._variants
+                        if k[:4] == combo and k.angle_index is not None)
+        return built, self.n_angles
+
+    # ------------------------------------------------------------------ building
+
+    def get(self, key: VariantKey) -> Variant:
+        """Return variant ``key``, building it in this thread if it is not built yet."""
+        hit = self.built(key)
+        if hit is not None:
+            return hit
+        if self.store is None:
+            return self._insert(self._build(key))
+        found = self.store.load(self.scope, key)
+        if found is None:
+            with self.store.lock(self.scope, key):
+                found = self.store.load(self.scope, key)
+                if found is None:
+                    self.store.save(self.scope, self._build(key))
+                    found = self.store.load(self.scope, key)
+        if found is None:
+            raise VariantBuildError(f'variant {key.name()}: stored but not readable in '
+                                    f'{self.store.root}')
+        return self._insert(found)
+
+    def try_get(self, key: VariantKey) -> Optional[Variant]:
+        """Return variant ``key`` as :meth:`get`, or None if another process builds it now."""
+        if self.store is None or self.built(key) is not None:
+            return self.get(key)
+        found = self.store.load(self.scope, key)
+        if found is not None:
+            return self._insert(found)
+        lock = self.store.lock(self.scope, key, blocking=False)
+        if lock is None:
+            return None
+        with lock:
+            found = self.store.load(self.scope, key)
+            if found is None:
+                self.store.save(self.scope, self._build(key))
+                found = self.store.load(self.scope, key)
+        return None if found is None else self._insert(found)
+
+    def build_now(self, keys: List[VariantKey]) -> None:
+        """
+        Build ``keys`` before returning, on both cores when there are several.
+
+        The first goes alone (it fills the shared structure and coupling caches), then
+        the rest on two threads: the eigen-decompositions release the interpreter lock,
+        so a large variant (tubes) and the small ones overlap instead of queueing.
+        """
+        keys = [k for k in keys if self.built(k) is None]
+        if not keys:
+            return
+        small = [k for k in keys if k.angle_index is None]
+        lead = small[0] if small else keys[0]
+        self.get(lead)
+        rest = [k for k in keys if k != lead]
+        if len(rest) < 2:
+            for key in rest:
+                self.get(key)
+            return
+        rest = [k for k in rest if k.angle_index is not None] + \
+            [k for k in rest if k.angle_index is None]      # the long one starts first
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=2, thread_name_prefix='tirecav-start') as pool:
+            for future in [pool.submit(self.get, key) for key in rest]:
+                future.result()
+
+    def request(self, keys: Iterable[VariantKey]) -> List[Future]:
+        """
+        Build ``keys`` in the background, in the order given; return one future per key.
+
+        A key built already gets a finished future; a key requested before gets the
+        same future as then. A future's result is the :class:`Variant`; a build that
+        fails sets a :class:`VariantBuildError` and is recorded in
+        :attr:`background_errors`.
+        """
+        out, new = [], []
+        with self._lock:
+            if self._closed:
+                raise VariantBuildError('variant factory closed')
+            for key in keys:
+                future = self._futures.get(key)
+                if future is None:
+                    future = self._futures[key] = Future()
+                    hit = self._variants.get(key)
+                    if hit is not None:
+                        future.set_result(hit)
+                    else:
+                        new.append(key)
+                        self._queue.append(key)
+                out.append(future)
+        if new:
+            self._start()
+        return out
+
+    def pending(self) -> int:
+        """Return the number of requested variants not built (nor failed) yet."""
+        with self._lock:
+            return sum(1 for f in self._futures.values() if not f.done())
+
+    def wait_ready(self, timeout: Optional[float] = None) -> bool:
+        """Wait until every requested variant is built or failed; return whether in time."""
+        import concurrent.futures
+        with self._lock:
+            futures = [f for f in self._futures.values() if not f.done()]
+        if not futures:
+            return True
+        done, not_done = concurrent.futures.wait(futures, timeout)
+        return not not_done
+
+    def close(self) -> None:
+        """Stop the background builder and remove a temporary store."""
+        with self._lock:
+            self._closed = True
+            self._queue.clear()
+            process, self._process = self._process, None
+        if process is not None:
+            process.stop()
+        with self._lock:
+            for key, future in self._futures.items():
+                if not future.done():
+                    future.set_exception(VariantBuildError(f'variant {key.name()}: '
+                                                           'factory closed'))
+        if self._own_store is not None:
+            shutil.rmtree(self._own_store.root, ignore_errors=True)
+
+    # ------------------------------------------------------------------ internals
+
+    def _insert(self, variant: Variant) -> Variant:
+        with self._lock:
+            variant = self._variants.setdefault(variant.key, variant)
+            future = self._futures.get(variant.key)
+        if future is not None and not future.done():
+            future.set_result(variant)
+        return variant
+
+    def _fail(self, key: VariantKey, message: str) -> None:
+        with self._lock:
+            self.background_errors.append((key, message))
+            future = self._futures.get(key)
+        if future is not None and not future.done():
+            future.set_exception(VariantBuildError(f'variant {key.name()}: {message}'))
+
+    def _model(self, combo: Tuple, angle_rad: float):
+        from tirecav_core.model import build_model
+        cavity, tubes, damping, loss = combo
+        changes = {'cavity.enabled': cavity, 'controls.secondary_cavities.enabled': tubes,
+                   'controls.acoustic_damping.enabled': damping}
+        if loss is not None:
+            changes['controls.acoustic_damping.loss_factor'] = loss
+        cfg = self.config.with_values(changes)
+        return build_model(cfg, case=self.case, wheel_angle_rad=angle_rad)
+
+    def _build(self, key: VariantKey) -> Variant:
+        """Assemble and decompose variant ``key`` (or reflect its partner)."""
+        index = key.angle_index
+        angle = 0.0 if index is None else index * self.angle_step_rad
+        model = self._model(key.combo, angle)
+        digest = _digest(model.system)
+        with self._lock:
+            modal = self._modal_by_digest.get(digest)
+        if modal is None and index is not None:
+            modal = self._mirrored(key, model)
+            if modal is not None:
+                with self._lock:
+                    self.mirrored.append(key)
+        if modal is None:
+            modal = ModalStateSpace.from_system(model.system).reduce(self.fmax_hz,
+                                                                     rtol=SILENT_RTOL)
+            with self._lock:
+                modal = self._modal_by_digest.setdefault(digest, modal)
+        return Variant(key=key, angle_rad=angle, modal=modal,
+                       preload=np.asarray(model.preload, dtype=float))
+
+    def _mirrored(self, key: VariantKey, model) -> Optional[ModalStateSpace]:
+        """
+        Return grid variant ``key`` as the reflection of a built one, or None.
+
+        The mouths at grid angle k reflected through the patch centre (th -> -th) are
+        the mouths at the partner angle m (:func:`mirror_partners`); the tire, the road
+        and the cavity are symmetric about that plane, so the system at k is the system
+        at m with the sine-type coordinates negated, the tubes renumbered and the
+        antisymmetric wrench components negated. That is checked entry by entry on the
+        assembled matrices (:func:`mirror_transform`); only then is the modal system at
+        m transformed (:func:`mirror_modal`), exactly, instead of decomposed again.
+        """
+        partner = self._mirror.get(key.angle_index)
+        if partner is None or partner[0] == key.angle_index:
+            return None
+        source_key = VariantKey.of(key.combo, partner[0])
+        source = self.built(source_key)
+        if source is None and self.store is not None:
+            source = self.store.load(self.scope, source_key)
+        if source is None:
+            return None
+        source_system = self._model(key.combo, source.angle_rad).system
+        found = mirror_transform(source_system, model.system, partner[1])
+        if found is None:
+            return None
+        return mirror_modal(source.modal, *found, model.system.state_labels)
+
+    def _start(self) -> None:
+        """Make sure the background builder is running."""
+        if self._builder_kind == 'process':
+            with self._lock:
+                process = self._process
+                if process is None or not process.alive:
+                    process = self._process = _BuilderProcess(self)
+                keys = list(self._queue)
+                self._queue.clear()
+            process.submit(keys)
+            return
+        with self._lock:
+            if self._thread is not None:
+                return
+            self._thread = threading.Thread(target=self._work, daemon=True,
+                                            name='tirecav-variants')
+            self._thread.start()
+
+    def _work(self) -> None:
+        """Build queued variants (background thread, lowest CPU priority)."""
+        try:
+            # Linux schedules threads separately: the eigen-decompositions here must not
+            # compete with a thread that steps the model in real time.
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+        except (AttributeError, OSError):
+            pass
+        while True:
+            with self._lock:
+                if not self._queue or self._closed:
+                    self._thread = None
+                    return
+                key = self._queue.popleft()
+            try:
+                self.get(key)
+            except Exception as exc:        # any failure must not end the thread
+                # the queue goes on (a thread that died here would strand it); the step
+                # that needs the variant builds it again and raises in its own thread
+                self._fail(key, f'{type(exc).__name__}: {exc}')
+
+
+class _BuilderProcess:
+    """
+    The separate builder process of a factory and the thread that listens to it.
+
+    Protocol (one JSON object a line): the factory sends ``{"config": values, "case":
+    case, "store": root}`` once, then ``{"keys": [key, ...]}``; the process answers
+    ``{"done": key}`` once a key is in the store, ``{"error": key, "message": text}``
+    when it failed. A process that ends fails every key it had not answered.
+    """
+
+    def __init__(self, factory: VariantFactory) -> None:
+        self._factory = factory
+        self._sent: List[VariantKey] = []
+        self._answered = set()
+        self._io_lock = threading.Lock()
+        env = dict(os.environ)
+        self._proc = subprocess.Popen(
+            [sys.executable, '-m', 'tirecav_core.variant_builder'],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, env=env,
+            text=True, bufsize=1, close_fds=True)
+        self._write({'config': _jsonable(factory.config.values), 'case': factory.case,
+                     'store': factory.store.root})
+        self._listener = threading.Thread(target=self._listen, daemon=True,
+                                          name='tirecav-variants-listener')
+        self._listener.start()
+
+    @property
+    def alive(self) -> bool:
+        return self._proc.poll() is None
+
+    def _write(self, message: dict) -> None:
+        with self._io_lock:
+            try:
+                self._proc.stdin.write(json.dumps(message) + '\n')
+                self._proc.stdin.flush()
+            except (BrokenPipeError, OSError, ValueError):
+                pass            # the listener reports the process's end
+
+    def submit(self, keys: List[VariantKey]) -> None:
+        if not keys:
+            return
+        with self._io_lock:
+            self._sent.extend(keys)
+        self._write({'keys': [k.to_json() for k in keys]})
+
+    def _listen(self) -> None:
+        factory = self._factory
+        for line in self._proc.stdout:
+            try:
+                message = json.loads(line)
+                key = VariantKey.from_json(message.get('done') or message['error'])
+            except (ValueError, KeyError, TypeError):
+                continue
+            self._answered.add(key)
+            if 'done' in message:
+                found = factory.store.load(factory.scope, key)
+                if found is None:
+                    factory._fail(key, f'not readable in {factory.store.root}')
+                else:
+                    factory._insert(found)
+            else:
+                factory._fail(key, str(message.get('message', 'failed')))
+        status = self._proc.wait()
+        with self._io_lock:
+            lost = [k for k in self._sent if k not in self._answered]
+        for key in lost:
+            factory._fail(key, f'builder process ended (exit status {status})')
+
+    def stop(self) -> None:
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self._proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait(timeout=5.0)
+
+
+def _jsonable(values: Mapping) -> dict:
+    return {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()}
+
+
+def _grid_order(n: int) -> List[int]:
+    """Return grid indices 0, 1, n-1, 2, n-2, ...: nearest to wheel angle 0 first."""
+    order = [0]
+    for k in range(1, n // 2 + 1):
+        order.append(k)
+        if n - k != k:
+            order.append(n - k)
+    return order
+
+
+def _digest(system) -> bytes:
+    """Return a digest of an AssembledSystem's matrices and labels (identical systems)."""
+    h = hashlib.sha256()
+    for k in ('M', 'C', 'K', 'K_loss', 'B', 'B_acc', 'Cx', 'D'):
+        a = np.ascontiguousarray(getattr(system, k), dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update('\n'.join(system.state_labels + system.input_names
+                       + system.output_names).encode())
+    return h.digest()
+
+
+# ---------------------------------------------------------------------------- reflection
+
+#: Agreement of two assembled matrices entry by entry, relative to the geometric mean of
+#: the row and column scales (the entries of mirrored systems differ by rounding only).
+MIRROR_RTOL = 1e-9
+
+
+def mirror_partners(angles_deg, n_angles: int) -> Dict[int, Tuple[int, Tuple[int, ...]]]:
+    """
+    Pair the wheel-angle grid indices whose tube mouths are mirror images.
+
+    Parameters
+    ----------
+    angles_deg : sequence of float
+        Mouth angles th_j0 [deg] at wheel angle 0.
+    n_angles : int
+        Grid size; grid index k is the wheel angle ``2 pi k / n_angles``.
+
+    Returns
+    -------
+    dict
+        ``k -> (m, perm)``: the mouths at grid angle k reflected through the patch centre
+        (``th -> -th``) are the mouths at grid angle m, tube j at k landing on tube
+        ``perm[j]`` at m. Indices whose reflection is off the grid are absent.
+
+    """
+    th = np.deg2rad(np.asarray(list(angles_deg), dtype=float))
+    out: Dict[int, Tuple[int, Tuple[int, ...]]] = {}
+    if th.size == 0 or n_angles < 2 or not np.all(np.isfinite(th)):
+        return out
+    step = 2.0 * math.pi / n_angles
+    for k in range(n_angles):
+        reflected = -(th + k * step)
+        for i in range(th.size):
+            # tube 0 lands on tube i: th_0 + m step = -(th_0 + k step) - ... mod 2 pi
+            x = (reflected[0] - th[i]) / step
+            m = int(round(x))
+            if abs(x - m) > 1e-9:
+                continue
+            m %= n_angles
+            at_m = th + m * step
+            d = np.abs(np.angle(np.exp(1j * (reflected[:, None] - at_m[None, :]))))
+            hit = d < 1e-9
+            if np.all(hit.sum(axis=1) == 1) and np.all(hit.sum(axis=0) == 1):
+                out[k] = (m, tuple(int(j) for j in np.argmax(hit, axis=1)))
+                break
+    return out
+
+
+def mirror_transform(source, target, perm: Tuple[int, ...]
+                     ) -> Optional[Tuple[NDArray, NDArray, NDArray]]:
+    """
+    Return the reflection that maps AssembledSystem ``source`` onto ``target``, or None.
+
+    ``x_target[i] = sign[i] x_source[idx[i]]``: a coordinate labelled ``...:sin...``
+    (sine-type shell and cavity coordinates, odd about the patch centre) changes sign,
+    tube ``perm[j]`` of the target is tube j of the source, every other coordinate is
+    kept. With ``T`` that signed permutation, the check is ``T M_s T^T = M_t`` (and C,
+    K, K_loss), ``T B_s = B_t`` (and B_acc), ``Cx_t = S Cx_s T^T`` and ``D_t = S D_s``
+    with one sign ``S`` per output, entry by entry to :data:`MIRROR_RTOL`.
+
+    Returns
+    -------
+    idx, sign : ndarray, shape (n,)
+        The signed permutation.
+    out_sign : ndarray, shape (n_out,)
+        ``S``.
+
+    """
+    if (source.input_names != target.input_names
+            or source.output_names != target.output_names):
+        return None
+    tube_of = {int(p): j for j, p in enumerate(perm)}        # target tube -> source tube
+    index = {label: i for i, label in enumerate(source.state_labels)}
+    idx = np.empty(len(target.state_labels), dtype=np.int64)
+    sign = np.ones(len(target.state_labels))
+    for i, label in enumerate(target.state_labels):
+        parts = label.split(':')
+        if parts[0] == 't' and len(parts) > 1 and parts[1].isdigit():
+            j = tube_of.get(int(parts[1]))
+            if j is None:
+                return None
+            parts[1] = str(j)
+        j = index.get(':'.join(parts))
+        if j is None:
+            return None
+        idx[i] = j
+        if 'sin' in parts:
+            sign[i] = -1.0
+    if len(set(idx.tolist())) != idx.size or idx.size != len(source.state_labels):
+        return None
+    for name in ('M', 'C', 'K', 'K_loss'):
+        a = getattr(source, name)[np.ix_(idx, idx)] * np.outer(sign, sign)
+        if not _agree(a, getattr(target, name)):
+            return None
+    for name in ('B', 'B_acc'):
+        if not _agree(sign[:, None] * getattr(source, name)[idx], getattr(target, name)):
+            return None
+    cx = source.Cx[:, idx] * sign[None, :]
+    out_sign = np.ones(cx.shape[0])
+    for o in range(cx.shape[0]):
+        row_s = np.concatenate([cx[o], source.D[o]])
+        row_t = np.concatenate([target.Cx[o], target.D[o]])
+        if not _agree(row_s[None], row_t[None]):
+            if not _agree(-row_s[None], row_t[None]):
+                return None
+            out_sign[o] = -1.0
+    return idx, sign, out_sign
+
+
+def _agree(a: NDArray, b: NDArray) -> bool:
+    """Return whether two matrices agree entry by entry to :data:`MIRROR_RTOL`."""
+    if a.shape != b.shape:
+        return False
+    if a.size == 0:
+        return True
+    mag = np.maximum(np.abs(a), np.abs(b))
+    scale = np.sqrt(mag.max(axis=1)[:, None] * mag.max(axis=0)[None, :])
+    return bool(np.all(np.abs(a - b) <= MIRROR_RTOL * scale))
+
+
+def mirror_modal(modal: ModalStateSpace, idx: NDArray, sign: NDArray, out_sign: NDArray,
+                 state_labels) -> ModalStateSpace:
+    """
+    Return the modal system of the reflected assembly (:func:`mirror_transform`).
+
+    With ``T`` the signed permutation and ``T1 = diag(T, T)`` on the first-order state
+    ``[z; v]``: ``V' = T1 V``, ``W' = W T1^T``, ``S_static' = T1 S_static``,
+    ``G2' = T G2``, ``G3' = T G3``, ``c' = S c``, ``D' = S D``; the eigenvalues and the
+    modal input matrix ``b = W Bs`` are unchanged.
+    """
+    n = idx.size
+    idx1 = np.concatenate([idx, idx + n])
+    sign1 = np.concatenate([sign, sign])
+    return replace(modal, V=sign1[:, None] * modal.V[idx1], W=modal.W[:, idx1] * sign1[None, :],
+                   S_static=sign1[:, None] * modal.S_static[idx1],
+                   G2=sign[:, None] * modal.G2[idx], G3=sign[:, None] * modal.G3[idx],
+                   c=out_sign[:, None] * modal.c, D=out_sign[:, None] * modal.D,
+                   b=np.array(modal.b), lam=np.array(modal.lam),
+                   state_labels=tuple(state_labels),
+                   _cache=OrderedDict(), _lock=threading.Lock())
