@@ -66,6 +66,7 @@ class InputStatistics:
         self.received = 0
         self.published = 0
         self.publish_failures = 0
+        self.publish_retries = 0
         self.missing_samples = 0
         self.missing_events: Deque[Tuple[int, int, int]] = deque(maxlen=self.EVENTS_KEPT)
         self._new_events: List[Tuple[int, int, int]] = []

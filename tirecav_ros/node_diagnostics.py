@@ -27,6 +27,7 @@ class Snapshot:
     rejected: int
     published: int
     publish_failures: int
+    publish_retries: int
     missing: int
     last_missing: str
     last_rejection: str
@@ -101,6 +102,7 @@ class DiagnosticsWindow:
             ('inputs_rejected', snap.rejected),
             ('outputs_published', snap.published),
             ('outputs_failed', snap.publish_failures),
+            ('outputs_held_back', snap.publish_retries),
         ]
         items += [(f'status.{s.value}', counts[s.value]) for s in ALL_STATUSES]
         items += [

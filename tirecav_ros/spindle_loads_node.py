@@ -83,6 +83,9 @@ _RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 _LOG_THROTTLE_S = 1.0
 
+#: Wait before a wrench refused by a full KEEP_ALL writer is offered again [s].
+PUBLISH_RETRY_S = 0.002
+
 
 class SpindleLoadsNode(Node):
     """
@@ -150,6 +153,8 @@ class SpindleLoadsNode(Node):
         self._last_change: Optional[Future] = None
 
         qos = stream_qos(values['qos_depth'], values['qos_history'])
+        self._keep_all = values['qos_history'] == 'keep_all'
+        self._stopping = False
         self._qos_text = {'history': values['qos_history'], 'depth': str(values['qos_depth'])}
         self._wrench_pub = self.create_publisher(
             WrenchStamped, 'spindle_wrench', qos, qos_overriding_options=OVERRIDES())
@@ -319,6 +324,7 @@ class SpindleLoadsNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the road loop and the background builder, then destroy the node."""
+        self._stopping = True
         road_loop = getattr(self, '_road_loop', None)
         if road_loop is not None:
             road_loop.stop()
@@ -384,14 +390,27 @@ class SpindleLoadsNode(Node):
             if status != Status.OK:
                 log.warning(f'road_height sample at {stamp_ns} ns: {status}: {message}',
                             throttle_duration_sec=_LOG_THROTTLE_S)
+        # Outside the lock: a KEEP_ALL writer whose reader is full refuses the sample
+        # after its blocking time; the loop then waits and offers it again, holding the
+        # road stream back in turn (backpressure up to the source, never a lost wrench).
+        retries = 0
+        while True:
             try:
                 self._wrench_pub.publish(data)
-            except Exception as exc:        # e.g. a KEEP_ALL writer blocked too long
-                self.stats.publish_failures += 1
+                break
+            except Exception as exc:        # rclpy raises RCLError for a full writer
+                if self._keep_all and self.context.ok() and not self._stopping:
+                    retries += 1
+                    time.sleep(PUBLISH_RETRY_S)
+                    continue
+                with self._lock:
+                    self.stats.publish_failures += 1
                 log.error(f'wrench of the sample at {stamp_ns} ns not published: {exc!r}',
                           throttle_duration_sec=_LOG_THROTTLE_S)
                 return
+        with self._lock:
             self.stats.published += 1
+            self.stats.publish_retries += retries
 
     def _on_hub(self, msg: Vector3Stamped) -> None:
         z = conversions.hub_from_msg(msg)
@@ -434,6 +453,7 @@ class SpindleLoadsNode(Node):
             snap = Snapshot(
                 counts=dict(st.counts), received=st.received, rejected=st.rejected,
                 published=st.published, publish_failures=st.publish_failures,
+                publish_retries=st.publish_retries,
                 missing=st.missing_samples,
                 last_missing=(f'{last[2]} between stamps {last[0]} and {last[1]} ns'
                               if last else ''),

@@ -367,3 +367,79 @@ class Ros:
         for node, _, _ in self._spinning:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def wrench_stamp_ns(data: bytes) -> int:
+    """Return the header stamp [ns] of a serialized WrenchStamped (CDR, either order)."""
+    import struct
+    order = '<' if data[1] in (1, 3, 7, 9, 11) else '>'
+    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class PacedClient:
+    """
+    A client as a user's pipeline is: it streams at a fixed rate, whatever the answers.
+
+    It publishes ``road_height`` on the monotonic clock from the moment it is told to
+    (after the match), never waiting for an answer, and records the stamp of every
+    ``spindle_wrench`` it receives (a raw subscription: the client's own cost per message
+    stays small, so what goes missing is the node's). Pacing sleeps to the next sample
+    and publishes what is due, so the client does not take a core from the node.
+
+    Parameters
+    ----------
+    ros : Ros
+        The test's ROS world (the probe node publishes and subscribes).
+    namespace : str
+        Namespace of the node under test.
+    qos : QoSProfile, optional
+        Of the publisher and the subscription (default: the node's stream QoS).
+
+    """
+
+    def __init__(self, ros: 'Ros', namespace: str = '', qos=None) -> None:
+        from geometry_msgs.msg import PointStamped, WrenchStamped
+
+        from tirecav_ros.qos import stream_qos
+        self.ros = ros
+        ns = namespace.rstrip('/')
+        self.road_topic = f'{ns}/road_height'
+        self.wrench_topic = f'{ns}/spindle_wrench'
+        qos = qos or stream_qos(1000)
+        self.received: List[int] = []
+        self.pub = ros.probe.create_publisher(PointStamped, self.road_topic, qos)
+        self.sub = ros.probe.create_subscription(
+            WrenchStamped, self.wrench_topic,
+            lambda data: self.received.append(wrench_stamp_ns(data)), qos, raw=True)
+
+    def wait_matched(self, timeout: float = STARTUP_TIMEOUT_S) -> float:
+        """Wait until the node's road subscription and wrench publisher are matched."""
+        started = time.monotonic()
+        self.ros.spin_until(lambda: (self.pub.get_subscription_count() >= 1
+                                     and self.sub.get_publisher_count() >= 1),
+                            timeout, f'the match of {self.road_topic}')
+        return time.monotonic() - started
+
+    def stream(self, rate_hz: float, stamps_ns: Sequence[int], heights: Sequence[float],
+               paced: bool = True) -> None:
+        """Publish the samples at ``rate_hz`` from now (``paced=False``: at once)."""
+        from tirecav_ros.conversions import road_msg
+        t0 = time.monotonic()
+        for i, (stamp, z) in enumerate(zip(stamps_ns, heights)):
+            if paced:
+                wait = t0 + i / rate_hz - time.monotonic()
+                if wait > 0.0005:
+                    time.sleep(wait)
+            self.pub.publish(road_msg(int(stamp), float(z)))
+
+    def wait_answers(self, count: int, timeout: float = TIMEOUT_S) -> None:
+        """Wait until ``count`` wrenches arrived, or no new one for ``timeout`` [s]."""
+        last, deadline = -1, 0.0
+        while len(self.received) < count:
+            now = time.monotonic()
+            if len(self.received) != last:
+                last, deadline = len(self.received), now + timeout
+            elif now > deadline:
+                return
+            time.sleep(0.01)

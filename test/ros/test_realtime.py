@@ -1,0 +1,226 @@
+"""
+The node in real time as a user's pipeline meets it: streams from the moment of the match.
+
+Clients here never wait for the node's background work: they wait until the node's
+``road_height`` subscription and ``spindle_wrench`` publisher are matched, then stream
+at a fixed rate (:class:`ros_harness.PacedClient`), while the node's variant store is
+empty (each test has its own), so the control variants are still being built. Every
+input must come back once, in order, and every sample that does not must be counted by
+the node where the user sees it (``/diagnostics``).
+"""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from ros_harness import CONFIG, node_executable, PacedClient, SMALL, STARTUP_TIMEOUT_S
+from tirecav_ros import conversions as cv
+
+T0_NS = 1_700_000_000_000_000_000
+
+
+def node_argv(*ros_args):
+    """Return the console-script command line with ``--ros-args ros_args``."""
+    exe = node_executable()
+    if exe is None:
+        pytest.skip('the spindle_loads_node console script is not installed')
+    return [exe, '--ros-args', *ros_args]
+
+
+def small_overrides():
+    """Return ``-p NAME:=VALUE`` arguments of the coarse SMALL mode set."""
+    return [a for k, v in SMALL.items() for a in ('-p', f'{k}:={v}')]
+
+
+def road(n, rate_hz):
+    """Return stamps [ns] and a 30 Hz road [m] of ``n`` samples at ``rate_hz``."""
+    period_ns = round(1e9 / rate_hz)
+    stamps = [T0_NS + i * period_ns for i in range(n)]
+    t = np.arange(n) / rate_hz
+    return stamps, 1e-3 * np.sin(2 * np.pi * 30.0 * t)
+
+
+def statuses(ros, fqn):
+    """Return the values of every /diagnostics status of ``fqn`` received so far."""
+    return [cv.values_of(st.values) for msg in list(ros.diagnostics)
+            for st in msg.status if st.name == fqn]
+
+
+def final_status(ros, fqn, sent, timeout=30.0):
+    """Wait for a status of ``fqn`` that has counted ``sent`` inputs; return its values."""
+    def counted():
+        return [v for v in statuses(ros, fqn)
+                if int(v['inputs_received']) + int(v['missing_samples']) >= sent]
+    ros.spin_until(lambda: bool(counted()), timeout, f'diagnostics of {fqn}')
+    return counted()[-1]
+
+
+@pytest.mark.dds
+# 5 kHz is measured by bench/bench_node.py --from-match: the node's road loop alone
+# takes most of a core there, and the client needs about half of the other one.
+@pytest.mark.parametrize('tubes,rate_hz,seconds', [(False, 2000, 3.0), (True, 1000, 3.0)],
+                         ids=['default-2kHz', 'tubes-1kHz'])
+def test_no_sample_lost_from_the_match_while_the_variants_build(ros, start_process, tubes,
+                                                                 rate_hz, seconds):
+    """
+    The default file, an empty variant store, a paced stream from the match: no loss.
+
+    Every one of ``rate_hz * seconds`` samples is answered once, in order, while the
+    background still builds (``variants_building`` true in the statuses of the stream:
+    the grid of the full model takes tens of seconds); the node counts none missing and
+    its level stays OK.
+    """
+    args = ['--params-file', CONFIG, '-p', 'diagnostics_period_s:=0.25']
+    if tubes:
+        args += ['-p', 'controls.secondary_cavities.enabled:=true']
+    start_process(node_argv(*args))
+    client = PacedClient(ros)
+    client.wait_matched()
+    n = int(rate_hz * seconds)
+    stamps, heights = road(n, rate_hz)
+    client.stream(rate_hz, stamps, heights)
+    client.wait_answers(n)
+    assert client.received == stamps, (
+        f'{len(client.received)} of {n} answered; first missing at index '
+        f'{next((i for i, (a, b) in enumerate(zip(client.received, stamps)) if a != b), None)}')
+    values = final_status(ros, '/spindle_loads', n)
+    assert values['missing_samples'] == '0' and values['inputs_received'] == str(n)
+    assert values['outputs_published'] == str(n)
+    during = [v for v in statuses(ros, '/spindle_loads') if int(v['inputs_received']) > 0]
+    assert any(v['variants_building'] == 'true' for v in during), \
+        'the background had finished before the stream: the claim was not exercised'
+    from diagnostic_msgs.msg import DiagnosticStatus
+    levels = {st.level for msg in ros.diagnostics for st in msg.status}
+    assert levels == {DiagnosticStatus.OK}
+
+
+@pytest.mark.dds
+def test_keep_all_takes_a_source_faster_than_real_time_without_loss(ros, start_process):
+    """
+    RELIABLE + KEEP_ALL: 20000 samples published as fast as possible, all answered.
+
+    ``qos_history:=keep_all`` on the node and on the client: a full reader history holds
+    the writer back (backpressure) instead of overwriting, so a bag played at any speed
+    loses nothing.
+    """
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    start_process(node_argv(*small_overrides(), '-p', 'qos_history:=keep_all'))
+    qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                     history=HistoryPolicy.KEEP_ALL, depth=1000)
+    client = PacedClient(ros, qos=qos)
+    client.wait_matched()
+    n = 20000
+    stamps, heights = road(n, 1000.0)
+    started = time.monotonic()
+    client.stream(0.0, stamps, heights, paced=False)
+    sent_s = time.monotonic() - started
+    client.wait_answers(n)
+    print(f'published {n} in {sent_s:.2f} s ({n / 1000.0 / sent_s:.1f} x real time)')
+    assert client.received == stamps
+
+
+@pytest.mark.dds
+def test_a_best_effort_source_is_served_through_a_qos_override(ros, start_process):
+    """
+    A sensor-data (BEST_EFFORT) publisher and the node's reliability overridden.
+
+    ``qos_overrides./road_height.subscription.reliability:=best_effort`` (rclpy
+    QoSOverridingOptions): the node matches the BEST_EFFORT writer and answers it; every
+    sample is either answered or counted missing by the node; the diagnostics name the
+    reliability in use.
+    """
+    from rclpy.qos import qos_profile_sensor_data
+
+    from tirecav_ros.qos import stream_qos
+    start_process(node_argv(*small_overrides(), '-p', 'diagnostics_period_s:=0.25', '-p',
+                            'qos_overrides./road_height.subscription.reliability:=best_effort'))
+    client = PacedClient(ros, qos=stream_qos(1000))
+    # the road publisher as a sensor driver creates it
+    client.pub = ros.probe.create_publisher(type(cv.road_msg(0, 0.0)), '/road_height',
+                                            qos_profile_sensor_data)
+    client.wait_matched()
+    n = 1000
+    stamps, heights = road(n, 500.0)
+    client.stream(500.0, stamps, heights)
+    client.wait_answers(n, timeout=5.0)
+    assert len(client.received) > 0
+    assert client.received == sorted(set(client.received))
+    values = final_status(ros, '/spindle_loads', n)
+    assert values['qos.road_height.reliability'] == 'best_effort'
+    assert int(values['outputs_published']) == len(client.received)
+    assert int(values['inputs_received']) + int(values['missing_samples']) == n
+
+
+@pytest.mark.dds
+def test_a_qos_override_of_no_topic_is_refused(start_process):
+    """A misspelt topic in a QoS override stops the node with exit status 2, naming it."""
+    bad = 'qos_overrides./road_hieght.subscription.reliability'
+    proc = start_process(node_argv(*small_overrides(), '-p', f'{bad}:=best_effort'))
+    assert proc.wait(STARTUP_TIMEOUT_S) == 2
+    assert bad in proc.log()
+
+
+WHEELS = ('fl', 'fr', 'rl', 'rr')
+
+
+@pytest.mark.dds
+def test_four_wheels_lose_nothing_for_a_minute_and_are_ready_within_it(ros, start_process):
+    """
+    The launch file's four nodes started together, each fed 1 kHz from its match, 60 s.
+
+    Started as the launch file starts them (namespace per wheel, the default file, its
+    wheel side and joint), the tubes on in the configuration so that the rotating-tube
+    grid is needed, and one empty variant store for the four. Every wheel answers all of
+    its 60000 samples in order, none counted missing, and each reports every variant
+    built (``variants_pending`` 0) within 60 s of its start.
+    """
+    started_wall = time.time()
+    for wheel in WHEELS:
+        side = 'left' if wheel.endswith('l') else 'right'
+        start_process(node_argv('-r', f'__ns:=/{wheel}', '--params-file', CONFIG,
+                                '-p', f'output.wheel_side:={side}',
+                                '-p', f'wheel_joint:={wheel}_wheel_joint',
+                                '-p', 'controls.secondary_cavities.enabled:=true',
+                                '-r', 'joint_states:=/joint_states'), name=wheel)
+    seconds, rate_hz = 60.0, 1000.0
+    n = int(seconds * rate_hz)
+    stamps, heights = road(n, rate_hz)
+    clients = {w: PacedClient(ros, f'/{w}') for w in WHEELS}
+    errors = []
+
+    def feed(client):
+        try:
+            client.wait_matched()
+            client.stream(rate_hz, stamps, heights)
+        except Exception as exc:        # reported by the main thread
+            errors.append(exc)
+    threads = [threading.Thread(target=feed, args=(c,)) for c in clients.values()]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(STARTUP_TIMEOUT_S + seconds + 60.0)
+    assert not errors
+    for wheel, client in clients.items():
+        client.wait_answers(n)
+        assert client.received == stamps, f'/{wheel}: {len(client.received)} of {n}'
+    for wheel in WHEELS:
+        fqn = f'/{wheel}/spindle_loads'
+        values = final_status(ros, fqn, n)
+        assert values['missing_samples'] == '0', (wheel, values['last_missing'])
+    # the status header stamps are the nodes' system clock, as is started_wall
+    ready_s = {}
+    for wheel in WHEELS:
+        fqn = f'/{wheel}/spindle_loads'
+
+        def first_ready():
+            for msg in list(ros.diagnostics):
+                for st in msg.status:
+                    if st.name == fqn and cv.values_of(st.values)['variants_pending'] == '0':
+                        return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            return None
+        ros.spin_until(lambda: first_ready() is not None, 120.0, f'{fqn} ready')
+        ready_s[wheel] = first_ready() - started_wall
+    print('every variant ready after', {w: f'{s:.1f} s' for w, s in ready_s.items()})
+    assert all(s <= 60.0 for s in ready_s.values()), ready_s
