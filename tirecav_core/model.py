@@ -183,6 +183,24 @@ def _mirror(system: AssembledSystem, preload: NDArray):
             MIRROR * np.asarray(preload))
 
 
+def clear_build_caches() -> None:
+    """
+    Release what assembling a model keeps for the next one (memory only, no results).
+
+    The structural block and static contact (:func:`_structure`), the cavity coupling
+    integrals and the undamped decompositions shared between variants are cached while
+    variants are built; a process that has built all it needs (the node after start-up)
+    drops them here, about a hundred megabytes for the default tire.
+    """
+    from tirecav_core import assembly, coupling
+    _structure.cache_clear()
+    for name in dir(coupling):
+        f = getattr(coupling, name)
+        if callable(getattr(f, 'cache_clear', None)):
+            f.cache_clear()
+    assembly._undamped_cache.clear()
+
+
 @functools.lru_cache(maxsize=8)
 def _structure(tire, model, contact):
     """

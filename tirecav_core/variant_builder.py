@@ -5,7 +5,7 @@ The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder=
 ``{"config": values, "case": case, "store": root}``, then any number of ``{"keys":
 [key, ...]}``; it builds each key into the store and answers ``{"done": key}`` or
 ``{"error": key, "message": text}`` on standard output, one line each, in the order it
-finishes them. It runs at the lowest CPU priority. A key that another process is
+finishes them, on :data:`WORKERS` threads. It runs at the lowest CPU priority. A key that another process is
 building (its store lock is taken) is put back at the end of the queue, so several
 builders of one configuration (the four wheels of a car) share the work instead of
 waiting for each other; the last keys are waited for. It ends when its standard input
@@ -23,6 +23,9 @@ from typing import Deque
 
 from tirecav_core.parameters import ModelConfig
 from tirecav_core.variants import VariantFactory, VariantKey, VariantStore
+
+#: Threads that build at once (this machine class has two cores).
+WORKERS = 2
 
 
 def main() -> int:
@@ -50,39 +53,65 @@ def main() -> int:
                 continue
             with ready:
                 queue.extend(keys)
-                ready.notify()
+                ready.notify_all()
         with ready:
             closed[0] = True
-            ready.notify()
+            ready.notify_all()
 
     threading.Thread(target=read, daemon=True).start()
-    deferred = 0
-    while True:
-        with ready:
-            while not queue and not closed[0]:
-                ready.wait()
-            if closed[0]:
-                return 0
-            key = queue.popleft()
-            others = len(queue)
+    out_lock = threading.Lock()
+    deferred = [0]
+
+    def work() -> None:
+        while True:
+            with ready:
+                while not queue and not closed[0]:
+                    ready.wait()
+                if closed[0]:
+                    return
+                key = queue.popleft()
+                # the other combinations at the same wheel angle follow on this thread:
+                # they share one undamped decomposition (assembly._undamped_modes)
+                same = []
+                while queue and queue[0].angle_index == key.angle_index is not None:
+                    same.append(queue.popleft())
+                # a key another builder holds goes to the back while there is other work
+                wait = deferred[0] >= len(queue)
+            for k in [key] + same:
+                if not answer(k, wait):
+                    return
+
+    def answer(key: VariantKey, wait: bool) -> bool:
         try:
-            # a key another builder holds goes to the back while there is other work
-            variant = factory.try_get(key) if others > deferred else factory.get(key)
+            variant = factory.get(key) if wait else factory.try_get(key)
         except Exception as exc:        # report and go on with the rest of the queue
-            answer = {'error': key.to_json(), 'message': f'{type(exc).__name__}: {exc}'}
+            line = {'error': key.to_json(), 'message': f'{type(exc).__name__}: {exc}'}
         else:
             if variant is None:
                 with ready:
                     queue.append(key)
-                deferred += 1
-                continue
-            answer = {'done': key.to_json()}
-        deferred = 0
-        try:
-            stdout.write(json.dumps(answer) + '\n')
-            stdout.flush()
-        except (BrokenPipeError, OSError):
-            return 0
+                    deferred[0] += 1
+                return True
+            line = {'done': key.to_json()}
+        with ready:
+            deferred[0] = 0
+        with out_lock:
+            try:
+                stdout.write(json.dumps(line) + '\n')
+                stdout.flush()
+            except (BrokenPipeError, OSError, ValueError):
+                return False
+        return True
+
+    # Two workers: the eigen-decompositions release the interpreter lock, so on an idle
+    # second core the grid fills twice as fast; at the lowest priority they only take
+    # what the stream leaves.
+    workers = [threading.Thread(target=work, daemon=True) for _ in range(WORKERS)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    return 0
 
 
 if __name__ == '__main__':

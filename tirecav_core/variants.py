@@ -56,7 +56,8 @@ STORE_FORMAT = 1
 
 #: Parameters that never change a variant (node plumbing): left out of the store scope.
 NODE_ONLY = ('wheel_joint', 'frame_id', 'max_gap_s', 'qos_depth', 'qos_history',
-             'diagnostics_period_s', 'variant_cache_dir', 'cavity.enabled',
+             'diagnostics_period_s', 'variant_cache_dir', 'output.wheel_side',
+             'cavity.enabled',
              'controls.secondary_cavities.enabled', 'controls.acoustic_damping.enabled',
              'controls.acoustic_damping.loss_factor')
 
@@ -179,7 +180,9 @@ def scope_of(config: ModelConfig, case: str) -> str:
 
     Every parameter but :data:`NODE_ONLY`, the case, the reduction tolerance, the store
     format and :func:`code_digest` enter it, so a changed tire or a changed build never
-    reads a stale variant.
+    reads a stale variant. The store holds left-hand wheels only: a right-hand one is the
+    same variant with its outputs mirrored (:func:`side_variant`), so the four wheels of
+    a car share one scope.
     """
     values = {k: (list(v) if isinstance(v, (list, tuple)) else v)
               for k, v in sorted(config.values.items()) if k not in NODE_ONLY}
@@ -320,6 +323,27 @@ class _FileLock:
         self.release()
 
 
+def side_variant(variant: Variant, side: str) -> Variant:
+    """
+    Return the variant of a left-hand wheel as the wheel of ``side`` sees it.
+
+    A right-hand wheel is the mirror image of the left-hand one across the x-z plane
+    (:func:`tirecav_core.model._mirror`): its assembled system differs only in the signs
+    of the fy, mx and mz rows of the output matrices, which no step of the modal
+    decomposition or of the reduction depends on, so the modal system is the same with
+    those rows of ``c`` and ``D`` and of the preload negated.
+    """
+    if side == 'left':
+        return variant
+    from tirecav_core.model import MIRROR
+    modal = variant.modal
+    return Variant(key=variant.key, angle_rad=variant.angle_rad,
+                   modal=replace(modal, c=MIRROR[:, None] * modal.c,
+                                 D=MIRROR[:, None] * modal.D, _cache=OrderedDict(),
+                                 _lock=threading.Lock()),
+                   preload=MIRROR * np.asarray(variant.preload))
+
+
 # ---------------------------------------------------------------------------- the factory
 
 class VariantFactory:
@@ -357,6 +381,9 @@ class VariantFactory:
             raise ValueError(f"builder: expected 'thread' or 'process', got {builder!r}")
         self.config = config
         self.case = case
+        #: The wheel side of the outputs; variants are built left-handed (side_variant).
+        self.side = config.wheel_side
+        self._left_config = config.with_values({'output.wheel_side': 'left'})
         values = config.values
         self.fmax_hz = float(values['reduction.fmax_hz'])
         step = float(values['reduction.angle_step_deg'])
@@ -371,7 +398,9 @@ class VariantFactory:
         self._builder_kind = builder
         self._lock = threading.Lock()
         self._variants: Dict[VariantKey, Variant] = {}
+        self._left: Dict[VariantKey, Variant] = {}     # as built and stored
         self._modal_by_digest: Dict[bytes, ModalStateSpace] = {}
+        self._digest_of: Dict[VariantKey, bytes] = {}
         self._futures: Dict[VariantKey, Future] = {}
         self._queue: Deque[VariantKey] = deque()
         self._thread: Optional[threading.Thread] = None
@@ -460,6 +489,7 @@ class VariantFactory:
         if found is None:
             raise VariantBuildError(f'variant {key.name()}: stored but not readable in '
                                     f'{self.store.root}')
+        self._share_stored(key, found)
         return self._insert(found)
 
     def try_get(self, key: VariantKey) -> Optional[Variant]:
@@ -477,7 +507,10 @@ class VariantFactory:
             if found is None:
                 self.store.save(self.scope, self._build(key))
                 found = self.store.load(self.scope, key)
-        return None if found is None else self._insert(found)
+        if found is None:
+            return None
+        self._share_stored(key, found)
+        return self._insert(found)
 
     def build_now(self, keys: List[VariantKey]) -> None:
         """
@@ -566,9 +599,20 @@ class VariantFactory:
 
     # ------------------------------------------------------------------ internals
 
-    def _insert(self, variant: Variant) -> Variant:
+    def _share_stored(self, key: VariantKey, found: Variant) -> None:
+        """After a build was stored: identical systems share the mapped copy, not ours."""
         with self._lock:
-            variant = self._variants.setdefault(variant.key, variant)
+            digest = self._digest_of.pop(key, None)
+            if digest is not None:
+                self._modal_by_digest[digest] = found.modal
+
+    def _insert(self, left: Variant) -> Variant:
+        """Keep a left-hand variant; return (and hand out) it as this factory's side."""
+        with self._lock:
+            if left.key in self._variants:
+                return self._variants[left.key]
+            self._left[left.key] = left
+            variant = self._variants[left.key] = side_variant(left, self.side)
             future = self._futures.get(variant.key)
         if future is not None and not future.done():
             future.set_result(variant)
@@ -588,7 +632,7 @@ class VariantFactory:
                    'controls.acoustic_damping.enabled': damping}
         if loss is not None:
             changes['controls.acoustic_damping.loss_factor'] = loss
-        cfg = self.config.with_values(changes)
+        cfg = self._left_config.with_values(changes)
         return build_model(cfg, case=self.case, wheel_angle_rad=angle_rad)
 
     def _build(self, key: VariantKey) -> Variant:
@@ -609,6 +653,8 @@ class VariantFactory:
                                                                      rtol=SILENT_RTOL)
             with self._lock:
                 modal = self._modal_by_digest.setdefault(digest, modal)
+        with self._lock:
+            self._digest_of[key] = digest
         return Variant(key=key, angle_rad=angle, modal=modal,
                        preload=np.asarray(model.preload, dtype=float))
 
@@ -628,7 +674,8 @@ class VariantFactory:
         if partner is None or partner[0] == key.angle_index:
             return None
         source_key = VariantKey.of(key.combo, partner[0])
-        source = self.built(source_key)
+        with self._lock:
+            source = self._left.get(source_key)
         if source is None and self.store is not None:
             source = self.store.load(self.scope, source_key)
         if source is None:

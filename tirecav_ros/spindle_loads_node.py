@@ -37,6 +37,7 @@ with an assembly. The bad-input rules and the threading are in docs/node.md.
 from __future__ import annotations
 
 from concurrent.futures import Future
+import gc
 import math
 import sys
 import threading
@@ -147,6 +148,10 @@ class SpindleLoadsNode(Node):
         self._sim = Simulator(config, case='deformed', missing_angle='nearest',
                               factory=self._factory)
         self.build_time_s = time.perf_counter() - started
+        # Everything else is built by the builder process: the assembly caches go.
+        from tirecav_core.model import clear_build_caches
+        clear_build_caches()
+        gc.collect()
         self._preload = np.asarray(self._sim.preload, dtype=float)
         self._requested = dict(self._sim.controls)
         self._controls_pending = 0

@@ -138,3 +138,31 @@ def test_a_builder_process_that_dies_fails_its_keys_and_is_restarted(
             retry.close()
     finally:
         factory.close()
+
+
+def test_a_right_hand_wheel_shares_the_left_hand_store(config, reference, tmp_path):
+    """
+    A right-hand factory loads the left-hand variants and mirrors their outputs.
+
+    Equal to the modal system of the right-hand assembly (build_model mirrors fy, mx,
+    mz of the outputs): FRF to 1e-12 of its largest entry (the same decomposition; only
+    signs differ), preload exactly mirrored; and the store scope is the same.
+    """
+    from tirecav_core.model import build_model
+    from tirecav_core.statespace import ModalStateSpace
+    from tirecav_core.variants import SILENT_RTOL
+    right_cfg = config.with_values({'output.wheel_side': 'right'})
+    assert scope_of(right_cfg, 'deformed') == scope_of(config, 'deformed')
+    store = VariantStore(str(tmp_path))
+    left = VariantFactory(config, store=store)
+    key = VariantKey.of(TUBES, 1)
+    left.get(key)
+    _CountingFactory.builds = 0
+    right = _CountingFactory(right_cfg, store=store).get(key)
+    assert _CountingFactory.builds == 0
+    model = build_model(right_cfg.with_values({'cavity.enabled': True}),
+                        wheel_angle_rad=right.angle_rad)
+    direct = ModalStateSpace.from_system(model.system).reduce(left.fmax_hz, rtol=SILENT_RTOL)
+    H, Hd = right.modal.frf(F), direct.frf(F)
+    assert np.max(np.abs(H - Hd)) <= 1e-12 * np.max(np.abs(Hd))
+    np.testing.assert_array_equal(right.preload, model.preload)
