@@ -11,7 +11,8 @@ samples at the rate, never waiting for answers, and counts the answers on a raw
 subscription):
 
 1. the pass-through relay (``--relay``, a bare rclpy node answering each sample with a
-   zero wrench of the same stamp, same QoS), one per wheel: the baseline of what any rclpy node costs;
+   zero wrench of the same stamp, same QoS), one per wheel: the baseline of what any
+   rclpy node costs;
 2. the nodes (``spindle_loads_node`` with config/tire_195_65R15.yaml, namespaces
    /fl /fr /rl /rr, the left and right sides), all started together on an empty
    variant store of their own, so their background builders run during the stream.

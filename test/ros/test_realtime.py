@@ -62,8 +62,8 @@ def final_status(ros, fqn, sent, timeout=30.0):
 # takes most of a core there, and the client needs about half of the other one.
 @pytest.mark.parametrize('tubes,rate_hz,seconds', [(False, 2000, 3.0), (True, 1000, 3.0)],
                          ids=['default-2kHz', 'tubes-1kHz'])
-def test_no_sample_lost_from_the_match_while_the_variants_build(ros, start_process, tubes,
-                                                                 rate_hz, seconds):
+def test_no_sample_lost_from_the_match_while_the_variants_build(
+        ros, start_process, tubes, rate_hz, seconds):
     """
     The default file, an empty variant store, a paced stream from the match: no loss.
 
