@@ -6,10 +6,10 @@ The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder=
 [key, ...]}``; it builds each key into the store and answers ``{"done": key}`` or
 ``{"error": key, "message": text}`` on standard output, one line each, in the order it
 finishes them, on :data:`WORKERS` threads. It runs at the lowest CPU priority. A key
-that another process is building (its store lock is taken) is put back at the end of the queue, so several
-builders of one configuration (the four wheels of a car) share the work instead of
-waiting for each other; the last keys are waited for. It ends when its standard input
-closes (the factory closed, or the process that started it ended).
+that another process is building (its store lock is taken) is put back at the end of
+the queue, so several builders of one configuration (the four wheels of a car) share
+the work instead of waiting for each other; the last keys are waited for. It ends when
+its standard input closes (the factory closed, or the process that started it ended).
 """
 
 from __future__ import annotations
