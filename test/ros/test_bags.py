@@ -1,4 +1,4 @@
-"""Tests of tirecav_ros.bags: bulk CDR, MCAP writing and streaming reads, bad bags."""
+"""Tests of the bag modules: bulk CDR, MCAP writing and streaming reads, bad bags."""
 
 import os
 from pathlib import Path
@@ -8,7 +8,7 @@ import pytest
 
 from tirecav_core.errors import InputError
 from tirecav_core.road import contact_length, iso8608_profile, rolling_radius, wheel_angle
-from tirecav_ros import bags
+from tirecav_ros import bags, mcap_writer
 from tirecav_ros.cli import main
 
 FRAMES = ['', 'a', 'map', 'odom', 'wheel_hub', 'abcdefgh']
@@ -113,7 +113,7 @@ def _rosbags_reference(path, store, topics, rows_per_topic, stamps):
     w = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     w.open()
     conns = [w.add_connection(t, typ, typestore=store,
-                              offered_qos_profiles=[bags._reliable_qos()])
+                              offered_qos_profiles=[mcap_writer.offered_qos()])
              for t, typ in topics]
     for i in range(stamps.size):
         for c, rows in zip(conns, rows_per_topic):
@@ -121,8 +121,24 @@ def _rosbags_reference(path, store, topics, rows_per_topic, stamps):
     w.close()
 
 
+def _before_metadata(data):
+    """Return an MCAP file's bytes up to its first Metadata record (opcode 0x0C)."""
+    pos = 8                                      # magic
+    while pos < len(data):
+        op, length = data[pos], int.from_bytes(data[pos + 1:pos + 9], 'little')
+        if op == 0x0C:
+            return data[:pos]
+        pos += 9 + length
+    raise AssertionError('no metadata record')
+
+
 def test_bulk_mcap_file_equals_rosbags_writer(tmp_path, store):
-    """The bulk writer produces rosbags' own file byte for byte (3 chunks)."""
+    """
+    The bulk writer produces rosbags' own file byte for byte (3 chunks).
+
+    Up to the metadata record, which differs only by ``ros_distro`` (rosbags writes its
+    own name, this package the distribution rosbag2 writes); the summaries are equal.
+    """
     n = 9000          # 27,000 records of 75..91 bytes: about 2.2 MiB, three chunks
     stamps = np.arange(n, dtype=np.int64) * 250_000 + 3
     rng = np.random.default_rng(4)
@@ -133,8 +149,8 @@ def test_bulk_mcap_file_equals_rosbags_writer(tmp_path, store):
     bags.write_input_bag(str(ours), stamps, road, wheel_angle=angle)
     xyz = np.zeros((n, 3))
     xyz[:, 2] = road
-    topics = [(bags.HUB_TOPIC, bags.VECTOR3_STAMPED), (bags.JOINT_TOPIC, bags.JOINT_STATE),
-              (bags.ROAD_TOPIC, bags.POINT_STAMPED)]
+    topics = [('/hub_displacement', bags.VECTOR3_STAMPED),
+              ('/joint_states', bags.JOINT_STATE), ('/road_height', bags.POINT_STAMPED)]
     os.makedirs(ref.parent)
     _rosbags_reference(ref, store, topics,
                        [bags.encode_point_stamped(stamps, np.zeros((n, 3))),
@@ -143,8 +159,18 @@ def test_bulk_mcap_file_equals_rosbags_writer(tmp_path, store):
     a = (ours / 'bag.mcap').read_bytes()
     b = (ref / 'bag.mcap').read_bytes()
     assert len(a) > 2 * 2 ** 20
-    assert a == b
-    assert (ours / 'metadata.yaml').read_text() == (ref / 'metadata.yaml').read_text()
+    assert _before_metadata(a) == _before_metadata(b)
+    from mcap.reader import make_reader
+    summaries = [make_reader(open(p, 'rb')).get_summary()
+                 for p in (ours / 'bag.mcap', ref / 'bag.mcap')]
+    assert summaries[0].statistics == summaries[1].statistics
+    assert summaries[0].chunk_indexes == summaries[1].chunk_indexes
+    assert summaries[0].channels == summaries[1].channels
+    import yaml
+    meta = [yaml.safe_load((d / 'metadata.yaml').read_text()) for d in (ours, ref)]
+    assert meta[0]['rosbag2_bagfile_information'].pop('ros_distro') == 'jazzy'
+    assert meta[1]['rosbag2_bagfile_information'].pop('ros_distro') == 'rosbags'
+    assert meta[0] == meta[1]
     assert sorted(os.listdir(ours.parent)) == ['bag']        # no temporary left behind
 
 
@@ -170,24 +196,26 @@ def test_road_bag_read_back_by_anyreader_and_rclpy(tmp_path, store):
     seen = {t: [] for t in types}
     with AnyReader([out], default_typestore=store) as reader:
         conns = {c.topic: c for c in reader.connections}
+        # Absolute names, as ros2 bag record writes them.
         assert {t: (c.msgtype, c.msgcount) for t, c in conns.items()} == {
-            'road_height': (bags.POINT_STAMPED, 1000),
-            'hub_displacement': (bags.VECTOR3_STAMPED, 1000),
-            'joint_states': (bags.JOINT_STATE, 1000)}
+            '/road_height': (bags.POINT_STAMPED, 1000),
+            '/hub_displacement': (bags.VECTOR3_STAMPED, 1000),
+            '/joint_states': (bags.JOINT_STATE, 1000)}
         for conn, log_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
-            ros = deserialize_message(bytes(raw), types[conn.topic])
+            topic = conn.topic.lstrip('/')
+            ros = deserialize_message(bytes(raw), types[topic])
             stamp = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
             assert stamp == log_ns
             assert ros.header.stamp.sec * 10 ** 9 + ros.header.stamp.nanosec == stamp
-            if conn.topic == 'road_height':
+            if topic == 'road_height':
                 assert ros.point.z == msg.point.z
-                seen[conn.topic].append((stamp, msg.point.z))
-            elif conn.topic == 'hub_displacement':
-                seen[conn.topic].append((stamp, ros.vector.z))
+                seen[topic].append((stamp, msg.point.z))
+            elif topic == 'hub_displacement':
+                seen[topic].append((stamp, ros.vector.z))
             else:
                 assert list(ros.name) == ['wheel_joint'] == list(msg.name)
-                seen[conn.topic].append((stamp, ros.position[0]))
+                seen[topic].append((stamp, ros.position[0]))
     road = np.array(seen['road_height'])
     np.testing.assert_array_equal(road[:, 0], stamps)
     np.testing.assert_array_equal(road[:, 1], prof.z)          # doubles copied exactly
@@ -222,7 +250,7 @@ def _joint(stamp, angle, name='wheel_joint'):
 def test_inputs_latest_hub_and_angle_in_bag_order(tmp_path, store, storage):
     """Hub and angle are the latest finite values before each road message."""
     nan = float('nan')
-    R, H, J = bags.ROAD_TOPIC, bags.HUB_TOPIC, bags.JOINT_TOPIC
+    R, H, J = '/road_height', 'hub_displacement', 'joint_states'    # old relative names
     P, V, S = bags.POINT_STAMPED, bags.VECTOR3_STAMPED, bags.JOINT_STATE
     msgs = [
         (R, P, 10, _point(10, 0.1)),                 # before any hub / angle: zeros
@@ -255,7 +283,7 @@ def test_blocks_are_bounded_by_a_chunk(tmp_path):
                          wheel_angle=np.zeros(n))
     sizes = []
     with bags.BagReader(str(path)) as bag:
-        for block in bag.blocks(bags.INPUT_TOPICS):
+        for block in bag.blocks(list(bags.WheelTopics.resolve().types())):
             buffers = {id(b.data): b.data.size for b in block.values()}
             sizes.append(sum(buffers.values()))
     assert len(sizes) >= 4
@@ -279,19 +307,19 @@ def test_output_bag_copies_inputs_and_places_wrenches(tmp_path, store):
     wrench[5] = np.nan                  # a rejected row's content is never written
     dst = tmp_path / 'out'
     counts = bags.write_output_bag(str(src), str(dst), inp, accepted, wrench, 'hub')
-    assert counts == {'hub_displacement': n, 'joint_states': n, 'road_height': n,
-                      'spindle_wrench': n - 3}
+    assert counts == {'/hub_displacement': n, '/joint_states': n, '/road_height': n,
+                      '/spindle_wrench': n - 3}
     with AnyReader([src], default_typestore=store) as r:
         inputs = [(c.topic, t, bytes(d)) for c, t, d in r.messages()]
     with AnyReader([dst], default_typestore=store) as r:
         output = [(c.topic, t, bytes(d)) for c, t, d in r.messages()]
-    assert [m for m in output if m[0] != 'spindle_wrench'] == inputs
+    assert [m for m in output if m[0] != '/spindle_wrench'] == inputs
     expect = iter(np.flatnonzero(accepted))
     for k, (topic, log_ns, data) in enumerate(output):
-        if topic != 'spindle_wrench':
+        if topic != '/spindle_wrench':
             continue
         i = next(expect)
-        assert output[k - 1][0] == 'road_height' and output[k - 1][1] == log_ns
+        assert output[k - 1][0] == '/road_height' and output[k - 1][1] == log_ns
         msg = store.deserialize_cdr(data, bags.WRENCH_STAMPED)
         assert msg.header.frame_id == 'hub'
         assert msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec == stamps[i]
@@ -344,7 +372,7 @@ def _bad_bags(tmp_path, store):
 BAD = ['truncated', 'random', 'corrupt', 'missing-topic', 'wrong-type', 'empty',
        'no-such-bag']
 MATCH = {'truncated': 'truncated|corrupt|not a readable', 'random': 'not a readable',
-         'corrupt': 'corrupt|truncated|not a readable', 'missing-topic': 'no road_height',
+         'corrupt': 'corrupt|truncated|not a readable', 'missing-topic': 'no /road_height',
          'wrong-type': 'expected geometry_msgs/msg/PointStamped',
          'empty': 'no messages', 'no-such-bag': 'no such bag'}
 
@@ -389,7 +417,7 @@ def test_import_csv_writes_bag_and_rejects_bad_rows(tmp_path, capsys):
     bad.write_text('0,0\n1,0\n# note\n2;0\n', encoding='utf-8')
     capsys.readouterr()
     assert main(['import-csv', str(bad), '--out', str(tmp_path / 'bad'),
-                 '--speed-kmh', '36']) == 2
+                 '--speed-kmh', '36', '--elevation-unit', 'm']) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'line 4' in err[0]
     assert not (tmp_path / 'bad').exists()

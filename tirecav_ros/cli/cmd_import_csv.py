@@ -1,13 +1,19 @@
 """
-``tirecav import-csv``: write an input bag from a measured road profile in CSV.
+``tirecav import-csv``: write an input bag from a measured road profile in a text file.
 
-Two numeric columns, distance-elevation (needs ``--speed-kmh``) or time-elevation; see
-:func:`tirecav_core.road.read_profile_csv` for the format. ``--rate-hz`` resamples to a
-uniform time grid (linear interpolation). With a speed, the bag also carries
-``joint_states`` (rolling without slip at a - h_bar / 3).
+Distance-elevation (needs ``--speed-kmh``) or time-elevation columns, read by
+:func:`tirecav_ros.profile_csv.read_profile`: delimiter and decimal mark detected or
+given, columns by header name or index, units from the header or the options (an
+elevation unit stated nowhere is refused), any text encoding. Implausible elevations and
+a sampling too coarse for the cavity band are reported as warnings. ``--rate-hz``
+resamples to a uniform time grid (linear interpolation). With a speed, the bag also
+carries ``joint_states`` (rolling without slip at a - h_bar / 3). ``--hub-zero`` writes a
+hub displacement of zeros, ``--hub-follow-hz F`` one that follows the road below F, as
+``tirecav road`` does (the samples must be uniform: give ``--rate-hz`` otherwise).
 """
 
 import argparse
+import sys
 
 from tirecav_core.errors import ParameterError
 from tirecav_ros.cli.common import add_config_args, load_config
@@ -24,19 +30,37 @@ def register(subparsers) -> None:
                         help='bag directory to create (must not exist)')
     parser.add_argument('--columns', default='distance,elevation',
                         choices=('distance,elevation', 'time,elevation'),
-                        help='meaning of the two columns (default distance,elevation)')
-    parser.add_argument('--distance-unit', default='m', choices=('m', 'km', 'mm'),
-                        help='unit of the distance column (default m)')
-    parser.add_argument('--elevation-unit', default='m', choices=('m', 'mm'),
-                        help='unit of the elevation column (default m)')
-    parser.add_argument('--time-unit', default='s', choices=('s', 'ms'),
-                        help='unit of the time column (default s)')
+                        help='what the x column holds (default distance,elevation)')
+    parser.add_argument('--x-column', default=None, metavar='NAME|INDEX',
+                        help='the distance or time column: header name or 1-based index')
+    parser.add_argument('--z-column', default=None, metavar='NAME|INDEX',
+                        help='the elevation column: header name or 1-based index')
+    parser.add_argument('--delimiter', default='auto',
+                        choices=('auto', 'comma', 'semicolon', 'tab', 'space'),
+                        help='field separator (default: detected; space = runs of white '
+                             'space)')
+    parser.add_argument('--decimal', default=None, choices=('.', ','),
+                        help='decimal mark (default: detected)')
+    parser.add_argument('--encoding', default='utf-8', metavar='NAME',
+                        help='text encoding of the file (default utf-8; e.g. latin-1)')
+    parser.add_argument('--distance-unit', default=None, choices=('m', 'km', 'mm'),
+                        help='unit of the distance column when the header states none '
+                             '(default m)')
+    parser.add_argument('--elevation-unit', default=None, choices=('m', 'mm', 'um'),
+                        help='unit of the elevation column when the header states none')
+    parser.add_argument('--time-unit', default=None, choices=('s', 'ms'),
+                        help='unit of the time column when the header states none '
+                             '(default s)')
     parser.add_argument('--speed-kmh', type=float, default=None, metavar='V',
                         help='travel speed [km/h] (required for distance data)')
     parser.add_argument('--rate-hz', type=float, default=None, metavar='R',
                         help='resample to this uniform rate [Hz] (default: keep rows)')
-    parser.add_argument('--hub-zero', action='store_true',
-                        help='also write a hub_displacement topic of zeros')
+    hub = parser.add_mutually_exclusive_group()
+    hub.add_argument('--hub-zero', action='store_true',
+                     help='also write a hub_displacement topic of zeros')
+    hub.add_argument('--hub-follow-hz', type=float, default=None, metavar='F',
+                     help='write a hub_displacement that follows the road below F Hz '
+                          '(zero-phase low-pass; a stand-in for the suspension)')
     parser.add_argument('--start-time', type=float, default=0.0, metavar='S',
                         help='stamp of the first sample [s] (default 0)')
     add_config_args(parser)
@@ -49,34 +73,60 @@ def run(args: argparse.Namespace) -> int:
 
     from tirecav_core import road
     from tirecav_ros import bags
+    from tirecav_ros.profile_csv import profile_warnings, read_profile
 
     config = load_config(args)
     speed = None
+    kind = args.columns.split(',')[0]
     if args.speed_kmh is not None:
         if not args.speed_kmh > 0.0:
             raise ParameterError('--speed-kmh', f'expected a speed > 0, got '
                                  f'{args.speed_kmh}')
         speed = args.speed_kmh / 3.6
-    elif args.columns.startswith('distance'):
+    elif kind == 'distance':
         raise ParameterError('--speed-kmh', 'distance-elevation data need a travel speed')
     if not np.isfinite(args.start_time) or args.start_time < 0.0:
         raise ParameterError('--start-time', f'expected a time >= 0, got {args.start_time}')
-    prof = road.read_profile_csv(args.file, columns=args.columns,
-                                 distance_unit=args.distance_unit,
-                                 elevation_unit=args.elevation_unit,
-                                 time_unit=args.time_unit, speed_mps=speed)
+    got = read_profile(args.file, kind=kind, x_column=args.x_column,
+                       z_column=args.z_column, delimiter=args.delimiter,
+                       decimal=args.decimal, encoding=args.encoding,
+                       distance_unit=args.distance_unit,
+                       elevation_unit=args.elevation_unit, time_unit=args.time_unit,
+                       speed_mps=speed)
+    prof = got.profile
+    warnings = list(got.warnings)
     if args.rate_hz is not None:
         prof = road.resample(prof, args.rate_hz)
+    hub = None
+    if args.hub_follow_hz is not None:
+        dt = np.diff(prof.t)
+        # Uniform to round-off of the time grid (t0 + i / R in double precision).
+        if dt.size and np.ptp(dt) > 1e-9 * float(np.mean(dt)):
+            raise ParameterError('--hub-follow-hz', 'needs uniformly spaced samples; add '
+                                 '--rate-hz R to resample first')
+        hub = road.hub_following(prof.z, prof.rate_hz, args.hub_follow_hz)
     angle = None
     if speed is not None:
         r_e = road.rolling_radius(config.tire.outer_radius, config.contact.static_depth)
         angle = road.wheel_angle(prof.distance, r_e)
     stamps = bags.seconds_to_ns(prof.t - prof.t[0] + args.start_time)
-    counts = bags.write_input_bag(args.out, stamps, prof.z, wheel_angle=angle,
+    counts = bags.write_input_bag(args.out, stamps, prof.z, hub=hub, wheel_angle=angle,
                                   write_hub=args.hub_zero,
                                   wheel_joint=config.values['wheel_joint'])
-    print(f'{args.file}: {prof.t.size} samples over {prof.t[-1] - prof.t[0]:.4g} s '
+    print(f'{args.file}: {got.delimiter}-separated, decimal {got.decimal!r}, columns '
+          f'{got.columns[0]!r} [{got.units[0]}] and {got.columns[1]!r} [{got.units[1]}]')
+    print(f'{prof.t.size} samples over {prof.t[-1] - prof.t[0]:.4g} s '
           f'(mean rate {prof.rate_hz:.6g} Hz), elevation {1e3 * prof.z.min():.3f} .. '
           f'{1e3 * prof.z.max():.3f} mm')
+    if hub is not None:
+        print(f'hub follows the road below {args.hub_follow_hz:g} Hz: rms compression '
+              f'{1e3 * float(np.std(prof.z - hub)):.3f} mm')
+    if args.rate_hz is not None:
+        # The resampled grid's rate says nothing about the content: keep the file's own
+        # warnings and add the elevation checks of the resampled profile only.
+        warnings += [w for w in profile_warnings(prof) if w not in warnings
+                     and not w.startswith('sample rate')]
+    for text in warnings:
+        print(f'tirecav import-csv: warning: {text}', file=sys.stderr)
     print(f'wrote {args.out}: ' + ', '.join(f'{t} {c}' for t, c in counts.items()))
     return 0

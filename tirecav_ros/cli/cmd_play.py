@@ -9,15 +9,20 @@ RELIABLE, KEEP_LAST 1000, VOLATILE. ``--clock [HZ]`` publishes the bag time on
 ``ros2 bag play --clock``) and always just before the first message and the last, so a
 node with ``use_sim_time`` sees the same time source. When rclpy cannot keep up with the
 bag's message rate, playback falls behind; it never drops a message.
-``--namespace NS`` moves the bag's relative topic names under NS (``/clock`` stays
-global). ``--wait-subscribers S`` waits up to S seconds for a subscriber on every data topic before
-it starts. At the end the player waits until every subscriber has acknowledged every
-message (RELIABLE) before it exits.
+Topic names: a bag holds absolute names (``/road_height``), read as names relative to the
+root of the recording. ``--namespace NS`` re-roots them under NS (``/road_height`` is
+published as ``/fl/road_height``, for a node started with ``-r __ns:=/fl``); ``--remap
+FROM:=TO`` (repeatable) publishes the bag topic FROM (a relative FROM is taken from the
+root, like the bag's names) as TO (a relative TO resolves in NS), and the first matching
+rule wins; ``/clock`` stays global. ``--wait-subscribers S`` waits up to S seconds for a
+subscriber on every data topic before it starts. At the end the player waits until every
+subscriber has acknowledged every message (RELIABLE) before it exits.
 """
 
 import argparse
 
 from tirecav_core.errors import InputError, ParameterError
+from tirecav_ros import names
 
 QOS_DEPTH = 1000
 
@@ -36,9 +41,11 @@ def register(subparsers) -> None:
     parser.add_argument('--loop', action='store_true', help='play the bag again and again')
     parser.add_argument('--topics', nargs='+', default=None, metavar='TOPIC',
                         help='publish only these topics (default: all)')
-    parser.add_argument('--namespace', default='', metavar='NS',
-                        help='publish relative topic names under this namespace '
+    parser.add_argument('--namespace', default='/', metavar='NS',
+                        help='publish the bag topics under this namespace '
                              '(e.g. /fl for a node started with -r __ns:=/fl)')
+    parser.add_argument('-r', '--remap', action='append', default=[], metavar='FROM:=TO',
+                        help='publish bag topic FROM as TO (repeatable)')
     parser.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                         help='wait up to S seconds for a subscriber on every topic')
     parser.add_argument('--ack-timeout', type=float, default=30.0, metavar='S',
@@ -87,20 +94,44 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError('--rate', f'expected a factor > 0, got {args.rate}')
     if args.clock is not None and not (math.isfinite(args.clock) and args.clock > 0.0):
         raise ParameterError('--clock', f'expected a frequency > 0 Hz, got {args.clock}')
+    targets_of = published_names(args.namespace, args.remap)
     with bags.BagReader(args.bag) as bag:
         info = bag.topics
     if not info or sum(c for _, c in info.values()) == 0:
         raise InputError(f'{args.bag}: the bag has no messages')
-    topics = sorted(info) if args.topics is None else list(args.topics)
+    topics = sorted(info) if args.topics is None else [names.bag_name(t)
+                                                       for t in args.topics]
     for topic in topics:
         if topic not in info:
             raise InputError(f'{args.bag}: no {topic} topic (topics: '
                              f'{", ".join(sorted(info))})')
+    targets = {t: targets_of(t) for t in topics}
+    if len(set(targets.values())) != len(targets):
+        raise InputError(f'two bag topics would be published on one name: {targets}')
     classes = {t: _message_class(info[t][0]) for t in topics}
-    return _play(args, topics, classes)
+    return _play(args, topics, classes, targets)
 
 
-def _play(args, topics, classes) -> int:
+def published_names(namespace: str, remaps):
+    """
+    Return ``name(bag_topic) -> published name`` for ``--namespace`` and ``--remap``.
+
+    See the module text: remap rules first (FROM taken from the root, TO resolved in the
+    namespace), else the bag name re-rooted under the namespace.
+    """
+    ns = names.namespace(namespace)
+    rules = names.parse_remaps(remaps)
+
+    def name(topic: str) -> str:
+        topic = names.bag_name(topic)
+        for rule in rules:
+            if names.resolve(rule.source, '/') == topic:
+                return names.resolve(rule.target, ns)
+        return names.resolve(topic[1:], ns)
+    return name
+
+
+def _play(args, topics, classes, targets) -> int:
     import time
 
     import rclpy
@@ -116,15 +147,15 @@ def _play(args, topics, classes) -> int:
     rclpy.init(context=context)
     node = None
     try:
-        node = rclpy.create_node('tirecav_player', context=context,
-                                 namespace=args.namespace or None)
-        pubs = {t: node.create_publisher(classes[t], t, qos) for t in topics}
+        node = rclpy.create_node('tirecav_player', context=context)
+        pubs = {t: node.create_publisher(classes[t], targets[t], qos) for t in topics}
         clock_pub = node.create_publisher(Clock, '/clock', qos) if args.clock else None
         if args.wait_subscribers > 0.0:
             deadline = time.monotonic() + args.wait_subscribers
             while any(p.get_subscription_count() == 0 for p in pubs.values()):
                 if time.monotonic() > deadline:
-                    missing = [t for t, p in pubs.items() if p.get_subscription_count() == 0]
+                    missing = [targets[t] for t, p in pubs.items()
+                               if p.get_subscription_count() == 0]
                     raise InputError(f'no subscriber on {", ".join(missing)} after '
                                      f'{args.wait_subscribers:g} s')
                 time.sleep(0.05)
@@ -136,7 +167,8 @@ def _play(args, topics, classes) -> int:
                 break
         for p in list(pubs.values()) + ([clock_pub] if clock_pub else []):
             p.wait_for_all_acked(Duration(seconds=args.ack_timeout))
-        print(f'{args.bag}: published {published} messages on {", ".join(topics)}')
+        print(f'{args.bag}: published {published} messages on '
+              + ', '.join(t if targets[t] == t else f'{t} as {targets[t]}' for t in topics))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -1,26 +1,52 @@
 """
 ``tirecav replay``: run the model over a bag offline and write the output bag.
 
-Reads ``road_height`` (and ``hub_displacement``, ``joint_states`` if present) with
-:func:`tirecav_ros.bags.read_inputs`: for each road message the latest hub displacement
-and wheel angle that precede it in bag order, as the node holds them when a player
-feeds it the bag. :meth:`tirecav_core.simulation.Simulator.run` steps the same engine
-the node steps, with the time relative to the first road stamp, as the node does. The
-output bag (:func:`tirecav_ros.bags.write_output_bag`) holds one ``spindle_wrench`` per
-accepted road sample (rejected ones, non-finite or with a stamp that does not
-increase, give none, exactly like the node) plus copies of the inputs. The same input
-and parameters give a bit-identical output bag.
+Reads a wheel's ``road_height`` (and ``hub_displacement``, ``joint_states`` if present)
+with :func:`tirecav_ros.bags.read_wheel_inputs`: for each road message the latest hub
+displacement and wheel angle that precede it in bag order, as the node holds them when a
+player feeds it the bag. Topic names resolve as the node's would: relative names in
+``--namespace`` (default ``/``), then the ``--remap FROM:=TO`` rules. ``--wheels
+fl,fr,rl,rr`` replays several wheels from one recording in one pass, each as the launch
+file runs it (namespace ``/<wheel>``, its joint in the robot-wide ``/joint_states``, its
+frame and side: :mod:`tirecav_ros.wheels`); each wheel's wrenches equal a single replay
+of that wheel. :meth:`tirecav_core.simulation.Simulator.run` steps the same engine the
+node steps, with the time relative to the first road stamp, as the node does.
+
+Stamps: ``--stamps header`` (default) uses the road messages' header stamps, as the node
+does; ``--stamps log`` the recorded receive times. When every header stamp of a wheel's
+road topic is zero (a publisher that never fills it in), the replay warns and uses the
+log times. The wrenches carry the times used.
+
+The output bag (:func:`tirecav_ros.bags.write_outputs`) holds one ``spindle_wrench`` per
+accepted road sample (rejected ones, non-finite or with a stamp that does not increase,
+give none, exactly like the node) plus copies of the inputs. The same input and
+parameters give a bit-identical output bag. A replay that rejects more than
+``--max-rejected`` of a wheel's samples (default :data:`MAX_REJECTED_SHARE`) writes its
+output and its summary and exits with status 1.
 
 ``--plot FILE`` writes one PNG with three panels of F_z: spectrogram, PSD (Welch) and
-third-octave band levels in dB re 1 N (IEC 61260-1 base-10 bands).
+third-octave band levels in dB re 1 N (IEC 61260-1 base-10 bands); with several wheels,
+one PNG per wheel (``FILE`` with ``_<wheel>`` before the extension).
 """
 
 import argparse
+import dataclasses
+import os
+import sys
 import time
 
-from tirecav_ros.cli.common import add_config_args, ensure_parent, load_config
+from tirecav_ros.cli.common import add_config_args, ensure_parent
 
 REJECTED = ('rejected_nonfinite', 'rejected_stamp')
+#: Exit status of a replay that completed but rejected too many samples.
+EXIT_REJECTED = 1
+#: Largest share of a wheel's road samples a replay may reject and still exit 0. A
+#: recording has a few isolated bad samples at most (a NaN from a sensor dropout, a
+#: repeated stamp when a publisher restarts): well under one in a hundred. Above that the
+#: input is not what the replay assumes (stamps not filled in, the wrong topic, another
+#: unit), and every rejected sample is an interval the model bridges without input, so the
+#: wrenches are no longer a replay of the recording.
+MAX_REJECTED_SHARE = 0.01
 
 
 def register(subparsers) -> None:
@@ -39,8 +65,65 @@ def register(subparsers) -> None:
                         help='PNG with the F_z spectrogram, PSD and third-octave levels')
     parser.add_argument('--case', default='deformed', choices=('deformed', 'free'),
                         help='tire case of the simulator (default deformed)')
+    parser.add_argument('--namespace', default='/', metavar='NS',
+                        help='namespace of the node whose topics are read (default /)')
+    parser.add_argument('-r', '--remap', action='append', default=[], metavar='FROM:=TO',
+                        help='remap a topic name as --ros-args -r does (repeatable)')
+    parser.add_argument('--wheels', default=None, metavar='W,W,...',
+                        help='replay these wheels (of fl,fr,rl,rr) as the launch file runs '
+                             'them: namespace /<wheel> under --namespace, joint '
+                             '<wheel>_wheel_joint in /joint_states')
+    parser.add_argument('--stamps', default='header', choices=('header', 'log'),
+                        help='sample times: header stamps (default; log times when they '
+                             'are all zero) or the recorded log times')
+    parser.add_argument('--max-rejected', type=float, default=MAX_REJECTED_SHARE,
+                        metavar='SHARE', help='largest share of rejected road samples '
+                                              'for exit status 0 (default '
+                                              f'{MAX_REJECTED_SHARE:g})')
     add_config_args(parser)
     parser.set_defaults(func=run)
+
+
+def _wheel_setups(args):
+    """Return ``[(label, WheelTopics, ModelConfig)]`` for the wheels to replay."""
+    from tirecav_core.errors import ParameterError
+    from tirecav_core.parameters import ModelConfig, parse_override
+    from tirecav_ros import bags, names, wheels
+
+    ns = names.namespace(args.namespace)
+    rules = names.parse_remaps(args.remap)
+    overrides = dict(parse_override(text) for text in args.params)
+    chosen = [(None, ns, {})] if args.wheels is None else [
+        (w, names.resolve(w, ns), wheels.wheel_parameters(w))
+        for w in wheels.parse_wheels(args.wheels)]
+    setups = []
+    for wheel, wheel_ns, own in chosen:
+        fqn = names.resolve(wheels.NODE_NAME, wheel_ns)
+        values = wheels.node_parameters(args.config, fqn) if args.config else {}
+        values.update(own)
+        values.update(overrides)
+        config = ModelConfig.from_params(values)
+        wheel_rules = rules if wheel is None else rules + names.parse_remaps(
+            [f'{bags.JOINT_TOPIC}:={wheels.JOINT_STATES}'])
+        topics = bags.WheelTopics.resolve(wheel_ns, wheel_rules,
+                                          config.values['wheel_joint'])
+        setups.append((wheel or topics.road, topics, config))
+    if not 0.0 <= args.max_rejected <= 1.0:
+        raise ParameterError('--max-rejected', f'expected a share in [0, 1], got '
+                             f'{args.max_rejected}')
+    return setups
+
+
+def _choose_stamps(inputs, mode: str, label: str):
+    """Return the inputs with the sample times the replay uses (see the module text)."""
+    import numpy as np
+
+    if mode == 'log' or not np.any(inputs.stamp_ns):
+        if mode == 'header':
+            print(f'tirecav replay: warning: {inputs.topics.road}: every header stamp is '
+                  'zero; using the recorded log times (--stamps log)', file=sys.stderr)
+        return dataclasses.replace(inputs, stamp_ns=inputs.log_ns.copy()), 'log'
+    return inputs, 'header'
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,78 +134,112 @@ def run(args: argparse.Namespace) -> int:
     from tirecav_core.simulation import Simulator
     from tirecav_ros import bags
 
-    config = load_config(args)
+    setups = _wheel_setups(args)
     for path in (args.csv, args.plot):
         if path:
             ensure_parent(path)
     t0 = time.perf_counter()
-    inputs = bags.read_inputs(args.bag, wheel_joint=config.values['wheel_joint'])
+    all_inputs = bags.read_wheel_inputs(args.bag, [s[1] for s in setups])
     t1 = time.perf_counter()
-    # A replay never switches controls: only the configured variant (and its
-    # wheel-angle grid when tubes are on) is built, in this thread.
-    sim = Simulator(config, case=args.case, background=False, switchable=False)
-    t_setup = time.perf_counter()
-    res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle)
+    results = []
+    t_setup = t_run = 0.0
+    for (label, topics, config), inputs in zip(setups, all_inputs):
+        inputs, used = _choose_stamps(inputs, args.stamps, label)
+        ta = time.perf_counter()
+        # A replay never switches controls: only the configured variant (and its
+        # wheel-angle grid when tubes are on) is built, in this thread.
+        sim = Simulator(config, case=args.case, background=False, switchable=False)
+        tb = time.perf_counter()
+        res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle)
+        t_setup += tb - ta
+        t_run += time.perf_counter() - tb
+        # Status names ('ok', 'rejected_stamp', ...); BatchResult stores indices.
+        names = res.status_names() if hasattr(res, 'status_names') else res.status
+        status = np.asarray(names).astype(str)
+        wrench = np.asarray(res.wrench, dtype=float)
+        if wrench.shape != (inputs.road.size, 6) or status.shape != (inputs.road.size,):
+            raise InputError(f'simulator returned wrench {wrench.shape} and status '
+                             f'{status.shape} for {inputs.road.size} samples')
+        accepted = ~np.isin(status, REJECTED)
+        results.append((label, inputs, status, wrench, accepted, res, used, config))
     t2 = time.perf_counter()
-    # Status names ('ok', 'rejected_stamp', ...); BatchResult stores indices.
-    names = res.status_names() if hasattr(res, 'status_names') else res.status
-    status = np.asarray(names).astype(str)
-    wrench = np.asarray(res.wrench, dtype=float)
-    if wrench.shape != (inputs.road.size, 6) or status.shape != (inputs.road.size,):
-        raise InputError(f'simulator returned wrench {wrench.shape} and status '
-                         f'{status.shape} for {inputs.road.size} samples')
-    accepted = ~np.isin(status, REJECTED)
-    counts = bags.write_output_bag(args.bag, args.out, inputs, accepted, wrench,
-                                   frame_id=config.values['frame_id'])
+    outputs = [bags.WrenchOutput(inp, acc, w, inp.stamp_ns, cfg.values['frame_id'])
+               for _, inp, _, w, acc, _, _, cfg in results]
+    counts = bags.write_outputs(args.bag, args.out, outputs)
     t3 = time.perf_counter()
     if args.csv:
-        _write_csv(args.csv, inputs, status, wrench, accepted)
+        _write_csv(args.csv, results)
     if args.plot:
-        _plot(args.plot, inputs.time_s()[accepted], wrench[accepted, 2])
-    _summary(args, inputs, status, wrench, accepted, counts, res,
-             (t0, t1, t_setup, t2, t3))
-    return 0
+        for label, inputs, _, wrench, accepted, *_ in results:
+            path = args.plot
+            if len(results) > 1:
+                stem, ext = os.path.splitext(args.plot)
+                path = f'{stem}_{label}{ext or ".png"}'
+            _plot(path, inputs.time_s()[accepted], wrench[accepted, 2])
+    return _summary(args, results, counts, (t0, t1, t_setup, t_run, t2, t3))
 
 
-def _summary(args, inputs, status, wrench, accepted, counts, res, marks) -> None:
+def _summary(args, results, counts, marks) -> int:
     import numpy as np
 
-    names, freq = np.unique(status, return_counts=True)
-    t0, t1, t_setup, t2, t3 = marks
-    print(f'{args.bag}: {inputs.road.size} road_height, {inputs.counts["hub_displacement"]} '
-          f'hub_displacement, {inputs.counts["joint_states"]} joint_states messages')
-    ignored = {k: inputs.counts[k] for k in ('hub_nonfinite', 'joint_nonfinite',
-                                             'joint_missing') if inputs.counts[k]}
-    if ignored:
-        print('ignored (as the node ignores them): ' +
-              ', '.join(f'{k} {v}' for k, v in ignored.items()))
-    print('status: ' + ', '.join(f'{n} {c}' for n, c in zip(names, freq)))
-    events = list(getattr(res, 'events', []) or [])
-    for index, state, message in events[:5]:
-        print(f'  sample {index}: {state}: {message}')
-    if len(events) > 5:
-        print(f'  ... {len(events) - 5} more events')
-    fz = wrench[accepted, 2]
-    if fz.size:
-        print(f'F_z: rms {np.sqrt(np.mean(fz ** 2)):.4g} N, peak {np.max(np.abs(fz)):.4g} N')
+    t0, t1, t_setup, t_run, t2, t3 = marks
+    status_out = 0
+    for label, inputs, status, wrench, accepted, res, used, _ in results:
+        top = inputs.topics
+        print(f'{args.bag} [{label}]: {inputs.road.size} {top.road}, '
+              f'{inputs.counts["hub_displacement"]} {top.hub}, '
+              f'{inputs.counts["joint_states"]} {top.joint} ({top.wheel_joint}) messages; '
+              f'times from the {used} stamps')
+        ignored = {k: inputs.counts[k] for k in ('hub_nonfinite', 'joint_nonfinite',
+                                                 'joint_missing') if inputs.counts[k]}
+        if ignored:
+            print('  ignored (as the node ignores them): ' +
+                  ', '.join(f'{k} {v}' for k, v in ignored.items()))
+        names, freq = np.unique(status, return_counts=True)
+        print('  status: ' + ', '.join(f'{n} {c}' for n, c in zip(names, freq)))
+        events = list(getattr(res, 'events', []) or [])
+        for index, state, message in events[:5]:
+            print(f'    sample {index}: {state}: {message}')
+        if len(events) > 5:
+            print(f'    ... {len(events) - 5} more events')
+        fz = wrench[accepted, 2]
+        if fz.size:
+            print(f'  F_z: rms {np.sqrt(np.mean(fz ** 2)):.4g} N, peak '
+                  f'{np.max(np.abs(fz)):.4g} N')
+        rejected = int((~accepted).sum())
+        share = rejected / max(1, accepted.size)
+        if share > args.max_rejected:
+            print(f'tirecav replay: error: [{label}] {rejected} of {accepted.size} road '
+                  f'samples rejected ({100 * share:.3g} %, more than --max-rejected '
+                  f'{100 * args.max_rejected:.3g} %): see the status counts above',
+                  file=sys.stderr)
+            status_out = EXIT_REJECTED
+    inputs = results[0][1]
     duration = (inputs.stamp_ns[-1] - inputs.stamp_ns[0]) / 1e9
-    work = (t1 - t0) + (t3 - t_setup)        # bag I/O and the run, without the set-up
+    work = (t1 - t0) + t_run + (t3 - t2)     # bag I/O and the runs, without the set-up
     speed = (f'; {duration / work:.1f}x real time without the set-up'
              if work > 0 and duration > 0 else '')
-    print(f'time: read {t1 - t0:.2f} s, model set-up {t_setup - t1:.2f} s, run '
-          f'{t2 - t_setup:.2f} s, write {t3 - t2:.2f} s{speed}')
+    print(f'time: read {t1 - t0:.2f} s, model set-up {t_setup:.2f} s, run '
+          f'{t_run:.2f} s, write {t3 - t2:.2f} s{speed}')
     print(f'wrote {args.out}: ' + ', '.join(f'{t} {c}' for t, c in counts.items()))
+    return status_out
 
 
-def _write_csv(path, inputs, status, wrench, accepted) -> None:
+def _write_csv(path, results) -> None:
     from tirecav_core.errors import InputError
     from tirecav_ros.cli.common import write_csv
 
-    idx = accepted.nonzero()[0]
-    cols = {'t_s': inputs.time_s()[idx].tolist(), 'stamp_ns': inputs.stamp_ns[idx].tolist(),
-            'status': status[idx].tolist()}
-    for k, name in enumerate(('fx_n', 'fy_n', 'fz_n', 'mx_nm', 'my_nm', 'mz_nm')):
-        cols[name] = wrench[idx, k].tolist()
+    cols = {}
+    for label, inputs, status, wrench, accepted, *_ in results:
+        idx = accepted.nonzero()[0]
+        part = {'t_s': inputs.time_s()[idx].tolist(),
+                'stamp_ns': inputs.stamp_ns[idx].tolist(), 'status': status[idx].tolist()}
+        if len(results) > 1:
+            part = {'wheel': [label] * idx.size, **part}
+        for k, name in enumerate(('fx_n', 'fy_n', 'fz_n', 'mx_nm', 'my_nm', 'mz_nm')):
+            part[name] = wrench[idx, k].tolist()
+        for key, values in part.items():
+            cols.setdefault(key, []).extend(values)
     try:
         write_csv(path, cols)
     except OSError as exc:
