@@ -19,7 +19,11 @@ setup(
     ],
     package_data={'tirecav_core': ['data/*.yaml', 'data/*.csv']},
     install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
-    extras_require={'plot': ['matplotlib'], 'bags': ['rosbags>=0.11']},
+    # rosbags: the bag writer subclasses its MCAP storage (internals of 0.11).
+    # test: what `colcon test` needs to find and run the pytest suite (colcon-core looks
+    # for pytest here; tests_require is not used: colcon-core caps setuptools below 80).
+    extras_require={'plot': ['matplotlib'], 'bags': ['rosbags>=0.11.9,<0.12'],
+                    'test': ['pytest', 'mcap==1.6.0', 'mcap-ros2-support==0.6.0']},
     zip_safe=True,
     maintainer='tirecav maintainers',
     maintainer_email='tirecav@example.com',

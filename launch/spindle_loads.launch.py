@@ -6,14 +6,16 @@ Usage::
     ros2 launch tirecav_ros spindle_loads.launch.py [params_file:=FILE]
 
 Every wheel reads the same parameters file (default: the installed
-``share/tirecav_ros/config/tire_195_65R15.yaml``). Its ``spindle_loads`` section is read
-here and handed to each node as a parameter dictionary, so that a user's file keyed
-``spindle_loads:`` (which matches only ``/spindle_loads``, not ``/fl/spindle_loads``)
-works as well as the default ``/**/spindle_loads:``. Each wheel gets its own ``frame_id``
-(``<wheel>_wheel_hub``) and ``wheel_joint`` (``<wheel>_wheel_joint``); its topics are
-``/<wheel>/road_height``, ``/<wheel>/spindle_wrench`` and so on. fr and rr run with
-``output.wheel_side: right``: their tire is the mirror image of the left-hand one
-(docs/architecture.md), so every wheel publishes in the same vehicle-aligned frame.
+``share/tirecav_ros/config/tire_195_65R15.yaml``), each its own parameters: the sections
+that match the node's fully qualified name (``/fl/spindle_loads`` ...) with rcl's rules,
+in file order (:func:`tirecav_ros.wheels.node_parameters`), so ``/fl/spindle_loads`` and
+``/rr/spindle_loads`` sections give those wheels their own values and ``/**/spindle_loads``
+gives every wheel the same. Each wheel then gets its ``frame_id`` (``<wheel>_wheel_hub``),
+``wheel_joint`` (``<wheel>_wheel_joint``) and side (fr and rr: ``output.wheel_side:
+right``, so every wheel publishes in the same vehicle-aligned frame); its topics are
+``/<wheel>/road_height``, ``/<wheel>/spindle_wrench`` and so on, and ``joint_states`` is
+remapped to the robot-wide ``/joint_states``. ``tirecav replay --wheels fl,fr,rl,rr``
+runs the same set-up offline.
 """
 
 import os
@@ -29,6 +31,7 @@ EXECUTABLE = 'spindle_loads_node'
 NODE_NAME = 'spindle_loads'
 PARAMS_FILE = 'tire_195_65R15.yaml'
 WHEELS = ('fl', 'fr', 'rl', 'rr')
+JOINT_STATES = '/joint_states'
 
 
 def default_params_file() -> str:
@@ -38,17 +41,15 @@ def default_params_file() -> str:
 
 def _wheel_nodes(context, *args, **kwargs) -> list:
     """Create one node per wheel from the parameters file chosen at launch time."""
-    from tirecav_core.parameters import load_parameters_file
+    from tirecav_ros import wheels
     path = LaunchConfiguration('params_file').perform(context)
-    shared = load_parameters_file(path, NODE_NAME)
     nodes = []
     for wheel in WHEELS:
-        params = dict(shared)
-        params['frame_id'] = f'{wheel}_wheel_hub'
-        params['wheel_joint'] = f'{wheel}_wheel_joint'
-        params['output.wheel_side'] = 'right' if wheel.endswith('r') else 'left'
+        params = wheels.node_parameters(path, f'/{wheel}/{NODE_NAME}')
+        params.update(wheels.wheel_parameters(wheel))
         nodes.append(Node(package=PACKAGE, executable=EXECUTABLE, name=NODE_NAME,
                           namespace=wheel, parameters=[params], output='screen',
+                          remappings=[('joint_states', JOINT_STATES)],
                           emulate_tty=True,
                           # one BLAS thread per node: four nodes share the cores
                           additional_env={'OMP_NUM_THREADS': '1',

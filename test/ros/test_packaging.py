@@ -41,6 +41,36 @@ def install(tmp_path_factory):
     return base / 'install'
 
 
+def test_colcon_test_runs_the_pytest_suite(install):
+    """
+    ``colcon test`` finds the pytest suite (setup.py's test extra) and runs it.
+
+    With ``--pytest-args`` it runs a chosen subset, here one quick file (the fast subset
+    of docs/roads-and-bags.md is the same mechanism); colcon's JUnit result must count
+    its tests, all passed. Without the test extra colcon ran 0 tests and passed.
+    """
+    base = install.parent
+    env = dict(os.environ)
+    env['PATH'] = os.path.join(sys.prefix, 'bin') + os.pathsep + env.get('PATH', '')
+    colcon = os.path.join(sys.prefix, 'bin', 'colcon')
+    common = [colcon, '--log-base', str(base / 'log')]
+    done = subprocess.run(
+        common + ['test', '--base-paths', REPO, '--build-base', str(base / 'build'),
+                  '--install-base', str(install), '--pytest-args',
+                  'test/ros/test_conversions.py'],
+        env=env, cwd=str(base), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, f'colcon test failed:\n{done.stdout}\n{done.stderr}'
+    result = subprocess.run(common + ['test-result', '--test-result-base',
+                                      str(base / 'build'), '--all'],
+                            env=env, cwd=str(base), capture_output=True, text=True,
+                            timeout=60)
+    import re
+    counts = re.search(r'Summary: (\d+) tests, (\d+) errors, (\d+) failures', result.stdout)
+    assert counts is not None, result.stdout + result.stderr
+    tests, errors, failures = map(int, counts.groups())
+    assert tests > 0 and errors == failures == 0, result.stdout
+
+
 def test_install_layout(install):
     """Executable, ament index marker, manifest, config and launch file are installed."""
     pkg = install / PACKAGE
@@ -81,12 +111,52 @@ def test_launch_file_compiles_and_names_installed_files(install, tmp_path):
     assert (pkg / 'share' / PACKAGE / 'config' / consts['PARAMS_FILE']).exists()
     functions = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
     assert 'generate_launch_description' in functions
-    # One Node action per wheel, with namespace and parameters from the shared file.
+    # One Node action per wheel, with namespace, parameters and the joint_states remap.
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
              and getattr(n.func, 'id', '') == 'Node']
     assert len(calls) == 1
-    keywords = {k.arg for k in calls[0].keywords}
-    assert {'package', 'executable', 'name', 'namespace', 'parameters'} <= keywords
+    keywords = {k.arg: k.value for k in calls[0].keywords}
+    assert {'package', 'executable', 'name', 'namespace', 'parameters',
+            'remappings'} <= set(keywords)
+    remap = ast.literal_eval(keywords['remappings'].elts[0].elts[0])
+    assert (remap, consts['JOINT_STATES']) == ('joint_states', '/joint_states')
+
+
+def test_launch_dependencies_are_declared():
+    """package.xml declares launch and launch_ros, which the launch file imports."""
+    import xml.etree.ElementTree as ET
+    root = ET.parse(os.path.join(REPO, 'package.xml')).getroot()
+    depends = {e.text for e in root if e.tag.endswith('depend')}
+    imported = set()
+    for node in ast.walk(_launch_tree()):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            imported.add(node.module.split('.')[0])
+    assert {'launch', 'launch_ros', 'ament_index_python'} <= imported
+    assert {'launch', 'launch_ros', 'ament_index_python'} <= depends
+
+
+def test_launch_parameters_match_each_wheel_as_rcl_does(tmp_path):
+    """Per-wheel sections give each wheel its own value; /** and later sections apply."""
+    from tirecav_ros.wheels import node_parameters
+    path = tmp_path / 'car.yaml'
+    path.write_text('/**:\n  ros__parameters: {tire: {width: 0.195}, qos_depth: 10}\n'
+                    '/fl/spindle_loads:\n  ros__parameters: {tire: {width: 0.205}}\n'
+                    '/rr/spindle_loads:\n  ros__parameters: {tire: {width: 0.255}}\n'
+                    'rl:\n  spindle_loads:\n    ros__parameters: {tire: {width: 0.215}}\n'
+                    '/*/spindle_loads:\n  ros__parameters: {qos_depth: 20}\n',
+                    encoding='utf-8')
+    widths = {w: node_parameters(str(path), f'/{w}/spindle_loads')['tire.width']
+              for w in ('fl', 'fr', 'rl', 'rr')}
+    assert widths == {'fl': 0.205, 'fr': 0.195, 'rl': 0.215, 'rr': 0.255}
+    assert node_parameters(str(path), '/fl/spindle_loads')['qos_depth'] == 20
+    # The installed default file (/**/spindle_loads) matches every wheel and the root.
+    for fqn in ('/fl/spindle_loads', '/spindle_loads'):
+        assert node_parameters(CONFIG, fqn)['tire.width'] == 0.195
+    from tirecav_core.errors import ParameterError
+    only = tmp_path / 'only.yaml'
+    only.write_text('spindle_loads:\n  ros__parameters: {qos_depth: 5}\n', encoding='utf-8')
+    with pytest.raises(ParameterError, match='no section matches node /fl/spindle_loads'):
+        node_parameters(str(only), '/fl/spindle_loads')
 
 
 @pytest.mark.dds
