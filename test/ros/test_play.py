@@ -30,7 +30,8 @@ def _raw_messages(path):
     from rosbags.highlevel import AnyReader
     from pathlib import Path
     with AnyReader([Path(path)], default_typestore=store) as r:
-        return [(c.topic, t, bytes(d)) for c, t, d in r.messages()]
+        # Bags carry absolute names; the tests key by the node-relative ones.
+        return [(c.topic.lstrip('/'), t, bytes(d)) for c, t, d in r.messages()]
 
 
 def _wait(ros, predicate, what, proc=None):
@@ -87,7 +88,7 @@ def test_play_rejects_bad_bags(tmp_path, capsys):
     capsys.readouterr()
     assert main(['play', str(path), '--topics', 'tf']) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and 'no tf topic' in err[0]
+    assert len(err) == 1 and 'no /tf topic' in err[0]
     assert main(['play', str(path), '--rate', '0']) == 2
 
 
