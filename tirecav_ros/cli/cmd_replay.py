@@ -35,9 +35,11 @@ import os
 import sys
 import time
 
+from tirecav_core.status import REJECTED as REJECTED_STATUSES
 from tirecav_ros.cli.common import add_config_args, ensure_parent
 
-REJECTED = ('rejected_nonfinite', 'rejected_stamp')
+#: Statuses whose sample yields no wrench (the core's vocabulary, as text).
+REJECTED = tuple(s.value for s in REJECTED_STATUSES)
 #: Exit status of a replay that completed but rejected too many samples.
 EXIT_REJECTED = 1
 #: Largest share of a wheel's road samples a replay may reject and still exit 0. A
