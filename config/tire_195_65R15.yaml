@@ -1,5 +1,8 @@
-# Default tire: seed Table 2.1 (195/65 R15), SI units. A ROS 2 parameters file, read
-# by the node (--ros-args --params-file FILE) and by `tirecav --config FILE`. The key
+# The real 195/65 R15 tire: seed Table 2.1 geometry with pressurised sidewalls, inflation
+# prestress, the gas state of the inflated cavity, boundary-layer losses and a contact
+# patch set by the load (docs/model.md 7-9; calibration in docs/validation.md). The
+# default of the node, the CLI and `make demo`. A ROS 2 parameters file, read by the node
+# (--ros-args --params-file FILE) and by `tirecav --config FILE`. The key
 # /**/spindle_loads matches the node in any namespace (/fl/spindle_loads, ...).
 /**/spindle_loads:
   ros__parameters:
@@ -13,12 +16,24 @@
       density: 1350.0  # Shell density [kg/m^3]
       loss_factor: 0.03  # Structural loss factor eta (E(1+i eta))
       poisson_ratio: 0.4  # Poisson ratio nu
+      inflation_pressure: 220000.0  # Inflation (gauge) pressure: band prestress, sidewall stiffness, gas density [Pa]
+      sidewall:
+        model: membrane  # Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised sidewalls as a foundation, band edges free to move)
+        bulge: 0.0213  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
+        radial_stiffness: 400000.0  # Material radial stiffness of both sidewalls per unit circumference [N/m^2]
+        tangential_stiffness: 40000.0  # Material tangential stiffness of both sidewalls per unit circumference [N/m^2]
     cavity:
       enabled: true  # Couple the air cavity (false: in vacuo tire)
-      speed_of_sound: 343.0  # Speed of sound of the cavity gas [m/s]
-      density: 1.21  # Density of the cavity gas [kg/m^3]
+      speed_of_sound: 0.0  # Speed of sound of the cavity gas (0: from cavity.temperature) [m/s]
+      density: 0.0  # Density of the cavity gas (0: from cavity.temperature and tire.inflation_pressure) [kg/m^3]
+      temperature: 293.15  # Temperature of the cavity gas [K]
+      outer_radius: 0.0  # Outer cavity wall (inner liner) radius (0: band inner surface, tire.outer_radius - tire.thickness / 2) [m]
+      boundary_layer_losses: true  # Viscous and thermal boundary-layer losses on the cavity walls (Kirchhoff)
+      loaded_geometry: true  # Deformed tire: the cavity modes see the statically flattened band (split of p = 1)
     contact:
-      static_depth: 0.01  # Static contact depth h_bar (tread deflection at the patch centre) [m]
+      mode: load  # How the static contact is stated: load (contact.static_load) or depth (contact.static_depth)
+      static_load: 4000.0  # Static wheel load carried by the patch (contact.mode load) [N]
+      static_depth: 0.01  # Static contact depth h_bar (tread deflection at the patch centre; contact.mode depth) [m]
       enabled: true  # Tire on the road (false: free tire driven by the point force)
     excitation:
       axial_fraction: 0.5  # Axial position of the point force as a fraction of the width

@@ -515,7 +515,9 @@ def cavity_modes(tire: TireParameters, cavity: CavityParameters, fmax_hz: float,
         the order q, p, l, orientation); both orientations for p >= 1.
 
     """
-    b, a = _check_radii(tire.rim_radius, tire.outer_radius)
+    if not (cavity.speed_of_sound and cavity.density and cavity.outer_radius):
+        cavity = cavity.resolved(tire)
+    b, a = _check_radii(tire.rim_radius, cavity.outer_radius)
     width = _positive(tire.width, 'tire.width')
     c, rho = _check_gas(cavity.speed_of_sound, cavity.density)
     fmax = _positive(fmax_hz, 'model.cavity_fmax_hz')

@@ -166,17 +166,49 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        low=0.0, high=1.0, high_open=True),
     _p('tire.poisson_ratio', 'float', 0.4, '-', 'Poisson ratio nu', low=0.0, high=0.5,
        low_open=True, high_open=True),
+    _p('tire.inflation_pressure', 'float', 2.2e5, 'Pa',
+       'Inflation (gauge) pressure: band prestress, sidewall stiffness, gas density',
+       low=0.0, high=2e6),
+    # Sidewalls (docs/model.md 7): an elastic foundation between the band and the rim.
+    _p('tire.sidewall.model', 'str', 'membrane', '-',
+       'Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised '
+       'sidewalls as a foundation, band edges free to move)',
+       choices=('none', 'membrane')),
+    _p('tire.sidewall.bulge', 'float', 0.0213, 'm',
+       'Axial bulge of each sidewall arc beyond the bead-to-belt chord', high=0.5, **_POS),
+    _p('tire.sidewall.radial_stiffness', 'float', 4.0e5, 'N/m^2',
+       'Material radial stiffness of both sidewalls per unit circumference', low=0.0,
+       high=1e10),
+    _p('tire.sidewall.tangential_stiffness', 'float', 4.0e4, 'N/m^2',
+       'Material tangential stiffness of both sidewalls per unit circumference', low=0.0,
+       high=1e10),
     # Cavity gas.
     _p('cavity.enabled', 'bool', True, '-',
        'Couple the air cavity (false: in vacuo tire)', runtime=True),
-    _p('cavity.speed_of_sound', 'float', 343.0, 'm/s', 'Speed of sound of the cavity gas',
-       high=5000.0, **_POS),
-    _p('cavity.density', 'float', 1.21, 'kg/m^3', 'Density of the cavity gas',
-       high=1000.0, **_POS),
+    _p('cavity.speed_of_sound', 'float', 0.0, 'm/s',
+       'Speed of sound of the cavity gas (0: from cavity.temperature)', low=0.0,
+       high=5000.0),
+    _p('cavity.density', 'float', 0.0, 'kg/m^3',
+       'Density of the cavity gas (0: from cavity.temperature and tire.inflation_pressure)',
+       low=0.0, high=1000.0),
+    _p('cavity.temperature', 'float', 293.15, 'K', 'Temperature of the cavity gas',
+       low=1.0, high=2000.0),
+    _p('cavity.outer_radius', 'float', 0.0, 'm',
+       'Outer cavity wall (inner liner) radius (0: band inner surface, '
+       'tire.outer_radius - tire.thickness / 2)', low=0.0, high=2.0),
+    _p('cavity.boundary_layer_losses', 'bool', True, '-',
+       'Viscous and thermal boundary-layer losses on the cavity walls (Kirchhoff)'),
+    _p('cavity.loaded_geometry', 'bool', True, '-',
+       'Deformed tire: the cavity modes see the statically flattened band (split of p = 1)'),
     # Contact patch.
+    _p('contact.mode', 'str', 'load', '-',
+       'How the static contact is stated: load (contact.static_load) or depth '
+       '(contact.static_depth)', choices=('load', 'depth')),
+    _p('contact.static_load', 'float', 4000.0, 'N',
+       'Static wheel load carried by the patch (contact.mode load)', high=1e6, **_POS),
     _p('contact.static_depth', 'float', 0.01, 'm',
-       'Static contact depth h_bar (tread deflection at the patch centre)', **_POS,
-       high=0.5),
+       'Static contact depth h_bar (tread deflection at the patch centre; contact.mode '
+       'depth)', **_POS, high=0.5),
     _p('contact.enabled', 'bool', True, '-',
        'Tire on the road (false: free tire driven by the point force)'),
     # Point force of the free tire (seed 2.10).
@@ -256,6 +288,23 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
     _p('reduction.angle_step_deg', 'float', 15.0, 'deg',
        'Wheel-angle grid of the precomputed rotating-tube models', high=90.0, **_POS),
 ]})
+
+
+#: The seed's model (pinned band, 10 mm depth, ambient gas, no losses; seed Table 2.1):
+#: the parameters that differ from the defaults, as in ``config/seed_molisani_2004.yaml``.
+SEED_PRESET: Mapping[str, Any] = MappingProxyType({
+    'tire.width': 0.195, 'tire.outer_radius': 0.318, 'tire.rim_radius': 0.191,
+    'tire.thickness': 0.015, 'tire.spindle_offset': 0.05, 'tire.youngs_modulus': 75.0e6,
+    'tire.density': 1350.0, 'tire.loss_factor': 0.03, 'tire.poisson_ratio': 0.4,
+    'tire.sidewall.model': 'none',
+    'cavity.speed_of_sound': 343.0,
+    'cavity.density': 1.21,
+    'cavity.outer_radius': 0.318,
+    'cavity.boundary_layer_losses': False,
+    'cavity.loaded_geometry': False,
+    'contact.mode': 'depth',
+    'contact.static_depth': 0.01,
+})
 
 
 def spec(name: str) -> ParameterSpec:
@@ -394,6 +443,18 @@ class TireParameters:
         Structural loss factor eta [-]: stiffness E (1 + i eta).
     poisson_ratio : float
         nu [-], in (0, 0.5).
+    inflation_pressure : float
+        Gauge pressure p_i [Pa].
+    sidewall_model : str
+        ``none``: the band is pinned at the beads (shear diaphragm, the seed);
+        ``membrane``: the band's edges slide (u = 0, v' = w' = 0) and the pressurised
+        sidewalls hold it as an elastic foundation, the band carries the inflation
+        prestress (``docs/model.md`` 7).
+    sidewall_bulge : float
+        Axial bulge of each sidewall arc beyond its bead-to-belt chord [m].
+    sidewall_radial_stiffness, sidewall_tangential_stiffness : float
+        Material part of the foundation of both sidewalls per unit circumference
+        [N/m^2].
 
     """
 
@@ -406,6 +467,13 @@ class TireParameters:
     density: float = 1350.0
     loss_factor: float = 0.03
     poisson_ratio: float = 0.4
+    inflation_pressure: float = 2.2e5
+    sidewall_model: str = field(default='membrane', metadata={'name': 'tire.sidewall.model'})
+    sidewall_bulge: float = field(default=0.0213, metadata={'name': 'tire.sidewall.bulge'})
+    sidewall_radial_stiffness: float = field(
+        default=4.0e5, metadata={'name': 'tire.sidewall.radial_stiffness'})
+    sidewall_tangential_stiffness: float = field(
+        default=4.0e4, metadata={'name': 'tire.sidewall.tangential_stiffness'})
 
     def __post_init__(self) -> None:
         _check_fields(self, 'tire.')
@@ -467,11 +535,34 @@ class CavityParameters:
     """
 
     enabled: bool = True
-    speed_of_sound: float = 343.0
-    density: float = 1.21
+    speed_of_sound: float = 0.0
+    density: float = 0.0
+    temperature: float = 293.15
+    outer_radius: float = 0.0
+    boundary_layer_losses: bool = True
+    loaded_geometry: bool = True
 
     def __post_init__(self) -> None:
         _check_fields(self, 'cavity.')
+
+    def resolved(self, tire: 'TireParameters') -> 'CavityParameters':
+        """
+        Return a copy with the gas state and the liner radius filled in.
+
+        ``speed_of_sound`` and ``density`` left at 0 follow from ``temperature`` and the
+        tire's inflation pressure (ideal air, ``cavity.gas_properties``); an
+        ``outer_radius`` of 0 is the band's inner surface ``a - h / 2``.
+        """
+        from dataclasses import replace
+        from tirecav_core.cavity import gas_properties, ZERO_CELSIUS_K
+        c, rho = gas_properties(self.temperature - ZERO_CELSIUS_K, tire.inflation_pressure)
+        liner = self.outer_radius or tire.outer_radius - 0.5 * tire.thickness
+        if not tire.rim_radius < liner <= tire.outer_radius + 0.5 * tire.thickness:
+            raise ParameterError(
+                'cavity.outer_radius', f'must lie between tire.rim_radius '
+                f'({tire.rim_radius:g} m) and the band, got {liner:g} m')
+        return replace(self, speed_of_sound=self.speed_of_sound or c,
+                       density=self.density or rho, outer_radius=liner)
 
 
 @dataclass(frozen=True)
@@ -484,12 +575,19 @@ class ContactParameters:
     enabled : bool
         Tire on the road; false gives the free tire driven by a point force.
     static_depth : float
-        Static contact depth h_bar [m].
+        Static contact depth h_bar [m] (``mode`` ``depth``).
+    mode : str
+        ``load``: the static state is found from ``static_load``; ``depth``: from
+        ``static_depth``.
+    static_load : float
+        Static wheel load [N] (``mode`` ``load``).
 
     """
 
     enabled: bool = True
     static_depth: float = 0.01
+    mode: str = 'load'
+    static_load: float = 4000.0
 
     def __post_init__(self) -> None:
         _check_fields(self, 'contact.')
@@ -659,8 +757,13 @@ class ModelConfig:
 
     @classmethod
     def default(cls) -> 'ModelConfig':
-        """Return the embedded default: the seed's 195/65 R15 tire (Table 2.1)."""
+        """Return the embedded default: the 195/65 R15 tire with sidewalls and inflation."""
         return cls.from_params({})
+
+    @classmethod
+    def seed(cls) -> 'ModelConfig':
+        """Return the seed's model exactly: ``config/seed_molisani_2004.yaml`` (Table 2.1)."""
+        return cls.from_params(SEED_PRESET)
 
     @classmethod
     def from_params(cls, values: Mapping) -> 'ModelConfig':
@@ -670,10 +773,16 @@ class ModelConfig:
         screen = _build(ScreenParameters, 'controls.secondary_cavities.screen.', flat)
         tubes = _build(SecondaryCavityParameters, 'controls.secondary_cavities.', flat)
         object.__setattr__(tubes, 'screen', screen)
+        tire = _build(TireParameters, 'tire.', flat)
+        contact = _build(ContactParameters, 'contact.', flat)
+        section = tire.outer_radius - tire.rim_radius
+        if not contact.static_depth < section:
+            raise ParameterError('contact.static_depth', f'must be smaller than the section '
+                                 f'height {section:g} m, got {contact.static_depth:g} m')
         return cls(
-            tire=_build(TireParameters, 'tire.', flat),
-            cavity=_build(CavityParameters, 'cavity.', flat),
-            contact=_build(ContactParameters, 'contact.', flat),
+            tire=tire,
+            cavity=_build(CavityParameters, 'cavity.', flat).resolved(tire),
+            contact=contact,
             excitation=_build(ExcitationParameters, 'excitation.', flat),
             model=_build(ModelParameters, 'model.', flat),
             secondary_cavities=tubes,

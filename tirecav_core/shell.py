@@ -33,6 +33,92 @@ from tirecav_core.parameters import ModelParameters, TireParameters
 
 FAMILIES = ('cos', 'sin')
 COMPONENTS = ('axial', 'tangential', 'radial')
+#: Ambient (absolute) pressure outside the tire [Pa].
+AMBIENT_PRESSURE_PA = 101325.0
+
+
+def sliding_edges(tire: TireParameters) -> bool:
+    """
+    Return whether the band's edges slide on sidewalls (True) or are pinned (False).
+
+    ``tire.sidewall.model`` ``none`` is the seed's band, pinned at the beads (shear
+    diaphragm: ``v = w = 0``, ``w ~ sin(l x)``). With sidewalls the edges keep ``u = 0``
+    and are free radially and tangentially (``v' = w' = 0``): ``u ~ sin(l x)``,
+    ``v, w ~ cos(l x)`` with ``m = 0, 1, ...``; ``m = 0`` are the ring modes (rigid
+    translation and rotation of the band on its sidewalls among them).
+    """
+    return tire.sidewall_model != 'none'
+
+
+@dataclass(frozen=True)
+class Sidewall:
+    """
+    Foundation and prestress of the pressurised sidewalls (``docs/model.md`` 7).
+
+    Each sidewall meridian is an inextensible circular arc of chord ``c = a - b`` (bead
+    to belt edge, radial) and sagitta ``s`` (``tire.sidewall.bulge``); its half-angle
+    ``alpha`` follows from ``tan(alpha / 2) = 2 s / c``, its radius is
+    ``R = c / (2 sin alpha)`` and the inflation pressure p gives it the tension
+    ``T = p R`` per unit circumference (membrane equilibrium, Clark, *Mechanics of
+    Pneumatic Tires*, 1981, ch. 8). At fixed arc length the chord-wise force
+    ``T cos alpha`` changes with the chord as::
+
+        k_r = dF/dc = (p / 2) (alpha sin alpha + cos alpha) / (sin alpha - alpha cos alpha)
+
+    (``p pi / 4`` for a semicircle), and a tangential shift of the belt edge meets the
+    string stiffness ``k_t = T / l = p / (2 alpha)`` of the arc of length
+    ``l = 2 alpha R``. The two sidewalls add, with a material part each
+    (``tire.sidewall.*_stiffness``); the sum is smeared uniformly over the band width
+    (a Winkler foundation, as in the ring-on-foundation tire models of Gong, TU Delft
+    1993, and Huang and Soedel, J. Sound Vib. 115, 1987).
+
+    The band carries the prestress ``N_th0 = p a`` (hoop) and ``N_x0 = T sin alpha =
+    p c / 2`` (the sidewalls' axial pull). With the follower inflation pressure the
+    second-order potential of the pressurised band is (per unit area)
+    ``N_th0 ((w_th - v)/a)^2 / 2 - (p / a)(v^2 + w^2 - v w_th + w v_th) / 2 + N_x0 w_x^2 / 2``,
+    which for ``w = W cos n th``, ``v = V sin n th`` is
+    ``(p / a)(n^2 - 1) W^2 / 2 + N_x0 l^2 W^2 / 2`` (averaged): the classical
+    ``(n^2 - 1)`` pressure stiffness of a ring, zero for the rigid translation (n = 1)
+    and the rotation (n = 0, V only) of the band.
+
+    Attributes
+    ----------
+    alpha : float
+        Arc half-angle [rad].
+    tension : float
+        Sidewall tension T [N/m].
+    radial, tangential : float
+        Foundation stiffness of both sidewalls per unit circumference [N/m^2].
+    hoop_prestress, axial_prestress : float
+        N_th0 and N_x0 [N/m].
+
+    """
+
+    alpha: float
+    tension: float
+    radial: float
+    tangential: float
+    hoop_prestress: float
+    axial_prestress: float
+
+    @classmethod
+    def of(cls, tire: TireParameters) -> 'Sidewall':
+        """Return the sidewall of ``tire`` (zero when ``tire.sidewall.model`` is none)."""
+        if not sliding_edges(tire):
+            return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        p = tire.inflation_pressure
+        chord = tire.outer_radius - tire.rim_radius
+        alpha = 2.0 * np.arctan(2.0 * tire.sidewall_bulge / chord)
+        radius = chord / (2.0 * np.sin(alpha))
+        tension = p * radius
+        sa, ca = np.sin(alpha), np.cos(alpha)
+        k_r = 0.5 * p * (alpha * sa + ca) / (sa - alpha * ca)
+        k_t = p / (2.0 * alpha)
+        return cls(alpha=float(alpha), tension=float(tension),
+                   radial=float(2.0 * k_r + tire.sidewall_radial_stiffness),
+                   tangential=float(2.0 * k_t + tire.sidewall_tangential_stiffness),
+                   hoop_prestress=float(p * tire.outer_radius),
+                   axial_prestress=float(tension * sa))
 
 
 def dm_matrix(tire: TireParameters, m: ArrayLike, n: ArrayLike) -> NDArray:
@@ -63,6 +149,18 @@ def dm_matrix(tire: TireParameters, m: ArrayLike, n: ArrayLike) -> NDArray:
     mat[..., 1, 1] = 0.5 * (1.0 - nu) * lam ** 2 + n ** 2
     mat[..., 1, 2] = mat[..., 2, 1] = n
     mat[..., 2, 2] = 1.0 + k * (lam ** 2 + n ** 2) ** 2
+    if sliding_edges(tire):
+        # u = U sin(l x) with v, w ~ cos(l x): U changes sign against the pinned set.
+        mat[..., 0, 1:] *= -1.0
+        mat[..., 1:, 0] *= -1.0
+        side = Sidewall.of(tire)
+        unit = tire.youngs_modulus * tire.thickness / (
+            (1.0 - nu ** 2) * tire.outer_radius ** 2)           # stiffness per area of 1
+        a, p = tire.outer_radius, tire.inflation_pressure
+        l_phys = m * np.pi / tire.width
+        mat[..., 1, 1] += side.tangential / tire.width / unit
+        mat[..., 2, 2] += (side.radial / tire.width + p / a * (n ** 2 - 1.0)
+                           + side.axial_prestress * l_phys ** 2) / unit
     return mat
 
 
@@ -150,6 +248,22 @@ class ShellModes:
         # family cos: w ~ cos(n th), v ~ sin(n th); family sin: w ~ sin(n th), v ~ -cos(n th)
         return np.where(fam, s, c), np.where(fam, -c, s)
 
+    @property
+    def sliding(self) -> bool:
+        """Return True for band edges on sidewalls (``v, w ~ cos l x``), see sliding_edges."""
+        return sliding_edges(self.tire)
+
+    def axial(self, x: NDArray) -> Tuple[NDArray, NDArray]:
+        """Return the axial factors (of u, of v and w) per point and mode."""
+        lx = np.multiply.outer(x, self.axial_wavenumber)
+        if self.sliding:
+            return np.sin(lx), np.cos(lx)
+        return np.cos(lx), np.sin(lx)
+
+    def axial_mass(self) -> NDArray:
+        """Return int_0^L (axial factor of v, w)^2 dx per mode [m] (L/2, or L for m = 0)."""
+        return np.where(self.m == 0, 1.0, 0.5) * self.tire.width
+
     def displacement(self, x: ArrayLike, theta: ArrayLike) -> NDArray:
         """
         Mode shapes at points of the shell mid-surface.
@@ -169,19 +283,18 @@ class ShellModes:
         """
         x, theta = np.broadcast_arrays(np.asarray(x, float).ravel(),
                                        np.asarray(theta, float).ravel())
-        lx = np.multiply.outer(x, self.axial_wavenumber)
+        ax_u, ax_w = self.axial(x)
         ang_w, ang_v = self._angular(theta)
         ang_u = ang_w
-        return np.stack([self.U * np.cos(lx) * ang_u, self.V * np.sin(lx) * ang_v,
-                         self.W * np.sin(lx) * ang_w])
+        return np.stack([self.U * ax_u * ang_u, self.V * ax_w * ang_v,
+                         self.W * ax_w * ang_w])
 
     def radial(self, x: ArrayLike, theta: ArrayLike) -> NDArray:
         """Return the radial component w, shape (n_points, n_modes)."""
         x, theta = np.broadcast_arrays(np.asarray(x, float).ravel(),
                                        np.asarray(theta, float).ravel())
-        lx = np.multiply.outer(x, self.axial_wavenumber)
         ang_w, _ = self._angular(theta)
-        return self.W * np.sin(lx) * ang_w
+        return self.W * self.axial(x)[1] * ang_w
 
     def modal_mass_check(self) -> NDArray:
         """Return rho h int (u^2 + v^2 + w^2) dA per mode (1 for mass-normalised modes)."""
@@ -190,7 +303,7 @@ class ShellModes:
         amp2 = np.where(self.n == 0,
                         np.where(self.family == 0, self.U ** 2 + self.W ** 2, self.V ** 2),
                         self.U ** 2 + self.V ** 2 + self.W ** 2)
-        return t.density * t.thickness * t.outer_radius * 0.5 * t.width * circ * amp2
+        return t.density * t.thickness * t.outer_radius * self.axial_mass() * circ * amp2
 
 
 def dm_modes(tire: TireParameters, m: ArrayLike, n: ArrayLike) -> ShellModes:
@@ -204,11 +317,12 @@ def dm_modes(tire: TireParameters, m: ArrayLike, n: ArrayLike) -> ShellModes:
     n = np.asarray(n, dtype=int).ravel()
     if m.shape != n.shape:
         raise ParameterError('m, n', 'expected arrays of equal length')
-    if np.any(m < 1) or np.any(n < 0):
-        raise ParameterError('m, n', 'expected m >= 1 and n >= 0')
+    m_low = 0 if sliding_edges(tire) else 1
+    if np.any(m < m_low) or np.any(n < 0):
+        raise ParameterError('m, n', f'expected m >= {m_low} and n >= 0')
     vals, vecs = np.linalg.eigh(dm_matrix(tire, m, n))
     t = tire
-    base = t.density * t.thickness * t.outer_radius * 0.5 * t.width
+    base = t.density * t.thickness * t.outer_radius * np.where(m == 0, 1.0, 0.5) * t.width
     scale = omega_scale(tire)
     rows = []
     for b in range(3):
@@ -222,6 +336,7 @@ def dm_modes(tire: TireParameters, m: ArrayLike, n: ArrayLike) -> ShellModes:
                 keep = (n > 0) | (np.abs(vec[:, 1]) < 0.5)      # n = 0: the (U, W) pair
             else:
                 keep = (n > 0) | (np.abs(vec[:, 1]) >= 0.5)     # n = 0: torsion
+            keep &= (m > 0) | (np.abs(vec[:, 0]) < 0.5)        # m = 0: u = U sin 0 = 0
             circ = np.where(n == 0, 2.0 * np.pi, np.pi)
             norm = 1.0 / np.sqrt(base * circ)
             rows.append((m[keep], n[keep], np.full(keep.sum(), fam), np.full(keep.sum(), b),
@@ -256,7 +371,8 @@ def shell_modes(tire: TireParameters, model: Optional[ModelParameters] = None,
     fmax = model.structure_fmax_hz if fmax_hz is None else fmax_hz
     if not fmax > 0:
         raise ParameterError('fmax_hz', f'expected a positive frequency, got {fmax!r}')
-    mm, nn = np.meshgrid(np.arange(1, model.max_axial_order + 1),
+    m_low = 0 if sliding_edges(tire) else 1
+    mm, nn = np.meshgrid(np.arange(m_low, model.max_axial_order + 1),
                          np.arange(0, model.max_circ_order + 1), indexing='ij')
     modes = dm_modes(tire, mm, nn)
     return modes.subset(modes.freq_hz <= fmax)

@@ -31,8 +31,11 @@ from scipy import linalg
 
 from tirecav_core.errors import TirecavError
 from tirecav_core.parameters import ModelParameters, TireParameters
-from tirecav_core.shell import dm_modes, ShellModes
+from tirecav_core.shell import dm_modes, ShellModes, sliding_edges
 from tirecav_core.spindle import bead_wrench
+
+#: Equispaced angles for the rigid-motion projections (exact for the n <= 1 products).
+_RIGID_ANGLES = 16
 
 STATIC_AXIAL = 60
 STATIC_CIRC = 120
@@ -60,11 +63,12 @@ class Structure:
         self.tire = tire
         self.model = model
         pairs = set()
+        m_low = 0 if sliding_edges(tire) else 1
         for n in (0, 1):
-            pairs.update((m, n) for m in range(1, model.residual_axial_order + 1))
+            pairs.update((m, n) for m in range(m_low, model.residual_axial_order + 1))
         m_ret = max(model.max_axial_order, STATIC_AXIAL if patch is not None else 0)
         n_ret = max(model.max_circ_order, STATIC_CIRC if patch is not None else 0)
-        pairs.update((m, n) for m in range(1, m_ret + 1) for n in range(0, n_ret + 1))
+        pairs.update((m, n) for m in range(m_low, m_ret + 1) for n in range(0, n_ret + 1))
         mm, nn = np.array(sorted(pairs)).T
         self.basis: ShellModes = dm_modes(tire, mm, nn)
         b = self.basis
@@ -75,7 +79,13 @@ class Structure:
             raise TirecavError('no shell mode below model.structure_fmax_hz')
         self.retained: ShellModes = b.subset(self.retained_index)
         self.k = b.stiffness
-        self.output_basis = bead_wrench(b)                       # (6, N_basis)
+        if b.sliding:
+            # Momentum balance of the band (its edges ride on the sidewalls): the wrench
+            # on the hub per unit coordinate is omega^2 Gamma (docs/model.md 7).
+            self._gamma6 = rigid_projection(b)
+            self.output_basis = self._gamma6 * self.k[None, :]
+        else:
+            self.output_basis = bead_wrench(b)                   # (6, N_basis)
         self.patch = patch
         if patch is None:
             self.G = None
@@ -213,6 +223,8 @@ class Structure:
         """
         b = self.basis
         t = self.tire
+        if b.sliding:
+            return self._gamma6[:3].copy()
         odd = (b.m % 2 == 1)
         ax_sin = np.where(odd, 2.0 * t.width / (b.m * np.pi), 0.0)   # int sin(l x) dx
         rho_h_a = t.density * t.thickness * t.outer_radius
@@ -225,3 +237,77 @@ class Structure:
         out[0, sin_f] = rho_h_a * np.pi * (b.V - b.W)[sin_f] * ax_sin[sin_f]
         # axial (y): u = U cos(l x) cos(n th): int cos(l x) dx = 0 for m >= 1
         return out
+
+
+def _axial_integrals(modes: ShellModes, offset: float):
+    """
+    Return int_0^L S(x) g(x) dx for S in (axial factor of u, of v and w), g in (1, d + x).
+
+    Closed forms: ``int cos(l x) dx = L delta_m0``, ``int sin(l x) dx = (1 - (-1)^m) / l``,
+    ``int x cos(l x) dx = ((-1)^m - 1) / l^2`` (``L^2 / 2`` for m = 0),
+    ``int x sin(l x) dx = -L (-1)^m / l``.
+    """
+    L = modes.tire.width
+    m = modes.m
+    lam = np.where(m == 0, 1.0, modes.axial_wavenumber)
+    sgn = np.where(m % 2 == 0, 1.0, -1.0)
+    zero = m == 0
+    c0 = np.where(zero, L, 0.0)
+    c1 = np.where(zero, 0.5 * L * L, (sgn - 1.0) / lam ** 2)
+    s0 = np.where(zero, 0.0, (1.0 - sgn) / lam)
+    s1 = np.where(zero, 0.0, -L * sgn / lam)
+    cos_ = (c0, c1 + offset * c0)
+    sin_ = (s0, s1 + offset * s0)
+    return (sin_, cos_) if modes.sliding else (cos_, sin_)
+
+
+def rigid_projection(modes: ShellModes) -> NDArray:
+    """
+    Return ``Gamma_jk = int rho h phi_j . e_k dA`` for the six rigid motions of the band.
+
+    e_k are the unit translations along x, y, z of the wheel frame and the unit rotations
+    about x, y, z through the spindle point P. In shell components (u along +y, v along
+    e_th, w along e_r) at the point (x, th), y = d + x::
+
+        e_x: (0, -cos th, -sin th)        e_y: (1, 0, 0)        e_z: (0, sin th, -cos th)
+        r_x: (a cos th, y sin th, -y cos th)     r_y: (0, a, 0)
+        r_z: (-a sin th, y cos th, y sin th)
+
+    Returns
+    -------
+    ndarray, shape (6, n_modes)
+        [kg^0.5 m] for translations, [kg^0.5 m^2] for rotations; the generalised force
+        of a rigid acceleration is ``-Gamma a`` and, by the band's momentum balance, the
+        wrench on the hub per unit coordinate is ``omega^2 Gamma``.
+
+    """
+    t = modes.tire
+    a = t.outer_radius
+    th = np.arange(_RIGID_ANGLES) * (2.0 * np.pi / _RIGID_ANGLES)
+    wt = 2.0 * np.pi / _RIGID_ANGLES
+    ang_w, ang_v = modes._angular(th)                   # (n_th, n_modes)
+    ang_u = ang_w
+    (su0, su1), (sw0, sw1) = _axial_integrals(modes, t.spindle_offset)
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    one = np.ones_like(c)
+    zero = np.zeros_like(c)
+    # (component angular factor, 'const' or 'y') per rigid motion and component u, v, w
+    motions = [
+        ((zero, 0), (-c, 0), (-s, 0)),
+        ((one, 0), (zero, 0), (zero, 0)),
+        ((zero, 0), (s, 0), (-c, 0)),
+        ((a * c, 0), (s, 1), (-c, 1)),
+        ((zero, 0), (a * one, 0), (zero, 0)),
+        ((-a * s, 0), (c, 1), (s, 1)),
+    ]
+    rho_h_a = t.density * t.thickness * a
+    out = np.zeros((6, len(modes)))
+    for k, ((fu, gu), (fv, gv), (fw, gw)) in enumerate(motions):
+        iu = wt * np.sum(ang_u * fu, axis=0)
+        iv = wt * np.sum(ang_v * fv, axis=0)
+        iw = wt * np.sum(ang_w * fw, axis=0)
+        out[k] = rho_h_a * (modes.U * iu * (su1 if gu else su0)
+                            + modes.V * iv * (sw1 if gv else sw0)
+                            + modes.W * iw * (sw1 if gw else sw0))
+    out[np.abs(out) < 1e-14 * np.max(np.abs(out))] = 0.0
+    return out

@@ -1,5 +1,6 @@
 """Tests of tirecav_core.cavity: exact annular-cavity modes, gas properties, the CLI."""
 
+from dataclasses import replace
 import json
 import math
 import warnings
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 from scipy.special import jvp, yvp
 
+from conftest import SEED, SEED_PRESET_PATH
 from tirecav_cli import run_tirecav
 from tirecav_core.cavity import (blevins_frequency, cavity_modes, cross_product_residual,
                                  cross_product_roots, gas_properties, gas_temperature_c,
@@ -15,8 +17,8 @@ from tirecav_core.cavity import (blevins_frequency, cavity_modes, cross_product_
 from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.parameters import CavityParameters, TireParameters
 
-TIRE = TireParameters()          # seed Table 2.1: a = 0.318 m, b = 0.191 m, L_T = 0.195 m
-GAS = CavityParameters()         # c = 343 m/s, rho = 1.21 kg/m^3
+TIRE = SEED.tire                 # seed Table 2.1: a = 0.318 m, b = 0.191 m, L_T = 0.195 m
+GAS = SEED.cavity                # c = 343 m/s, rho = 1.21 kg/m^3, liner at a
 A, B, L = TIRE.outer_radius, TIRE.rim_radius, TIRE.width
 #: The seed's cavity resonance (Chapter 4, "232.6 Hz (see Table 3.3)").
 SEED_F010_HZ = 232.6
@@ -112,7 +114,7 @@ def test_extreme_orders_stay_finite():
         roots = cross_product_roots(200, b, a, 3)
         assert np.all(cross_product_residual(roots, 200, b, a) < 1e-10)
         tire = TireParameters(outer_radius=a, rim_radius=b, thickness=0.015)
-        modes = cavity_modes(tire, GAS, 300.0, 200)
+        modes = cavity_modes(tire, replace(GAS, outer_radius=a), 300.0, 200)
         r = np.linspace(b, a, 401)
         vals = modes.radial(r)
     assert np.all(np.isfinite(vals)) and np.all(np.isfinite(modes.norm))
@@ -141,8 +143,8 @@ def test_blevins_within_two_percent(default_modes):
 
 def test_frequency_scales_with_speed_of_sound():
     """The (0,1,0) frequency is proportional to c: omega = c sqrt(k^2 + (q pi/L)^2)."""
-    f1 = cavity_modes(TIRE, CavityParameters(speed_of_sound=343.0), 300.0, 2)
-    f2 = cavity_modes(TIRE, CavityParameters(speed_of_sound=371.7), 300.0, 2)
+    f1 = cavity_modes(TIRE, replace(GAS, speed_of_sound=343.0), 300.0, 2)
+    f2 = cavity_modes(TIRE, replace(GAS, speed_of_sound=371.7), 300.0, 2)
     i1, i2 = _find(f1, 0, 1, 0), _find(f2, 0, 1, 0)
     # The roots k_pl do not depend on c: only rounding of one product (1e-16) remains.
     assert f2.freq_hz[i2] / f1.freq_hz[i1] == pytest.approx(371.7 / 343.0, rel=1e-12)
@@ -176,7 +178,7 @@ def test_thin_annulus_ring_limit():
     for eps in (1e-2, 1e-3):
         b = a * (1.0 - eps)
         tire = TireParameters(outer_radius=a, rim_radius=b, thickness=0.1 * (a - b))
-        modes = cavity_modes(tire, GAS, 700.0, 3)
+        modes = cavity_modes(tire, replace(GAS, outer_radius=a), 700.0, 3)
         r_mean = 0.5 * (a + b)
         for p in (1, 3):
             ring = p * GAS.speed_of_sound / (2.0 * math.pi * r_mean)
@@ -320,7 +322,7 @@ def test_gas_properties_air():
 def test_seed_cavity_frequency_round_trip():
     """The c (and gas temperature) that puts the exact (0,1,0) mode at the seed's 232.6 Hz."""
     c = speed_of_sound_for_frequency(SEED_F010_HZ, TIRE)
-    modes = cavity_modes(TIRE, CavityParameters(speed_of_sound=c), 300.0, 2)
+    modes = cavity_modes(TIRE, replace(GAS, speed_of_sound=c), 300.0, 2)
     assert modes.freq_hz[_find(modes, 0, 1, 0)] == pytest.approx(SEED_F010_HZ, rel=1e-9)
     # Independent: scale the c = 343 m/s result (frequency proportional to c).
     f343 = cavity_modes(TIRE, GAS, 300.0, 2).freq_hz[1]
@@ -335,9 +337,9 @@ def test_seed_cavity_frequency_round_trip():
 # --------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize('value', [-1.0, 0.0, float('nan')], ids=['neg', 'zero', 'nan'])
+@pytest.mark.parametrize('value', [-1.0, float('nan')], ids=['neg', 'nan'])
 def test_bad_gas_parameters(value):
-    """Non-positive or NaN c and rho raise ParameterError naming the parameter."""
+    """Negative or NaN c and rho raise ParameterError naming the parameter (0: derived)."""
     with pytest.raises(ParameterError, match='cavity.speed_of_sound'):
         CavityParameters(speed_of_sound=value)
     with pytest.raises(ParameterError, match='cavity.density'):
@@ -384,12 +386,12 @@ def test_bad_arguments():
 
 
 def _tirecav(*args):
-    return run_tirecav('cavity-modes', *args)
+    return run_tirecav('cavity-modes', '--config', SEED_PRESET_PATH, *args)
 
 
 @pytest.mark.parametrize('override,name', [
     ('cavity.speed_of_sound:=-1', 'cavity.speed_of_sound'),
-    ('cavity.density:=0', 'cavity.density'),
+    ('cavity.density:=-1', 'cavity.density'),
     ('cavity.speed_of_sound:=.nan', 'cavity.speed_of_sound'),
 ], ids=['c-negative', 'rho-zero', 'c-nan'])
 def test_cli_bad_parameter_exits_2(override, name):

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from conftest import SEED
 from tirecav_core.cavity import cavity_modes
 from tirecav_core.coupling import coupling_matrix, rim_wrench
 from tirecav_core.errors import ParameterError
@@ -11,7 +12,7 @@ from tirecav_core.parameters import ModelConfig
 from tirecav_core.shell import dm_modes
 from tirecav_core.validation import cavity_peak
 
-CFG = ModelConfig.default()
+CFG = SEED
 
 
 @pytest.fixture(scope='module')

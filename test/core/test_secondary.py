@@ -9,6 +9,7 @@ import pytest
 from scipy import linalg
 from scipy.optimize import brentq
 
+from conftest import SEED, SEED_PRESET_PATH
 from tirecav_cli import run_tirecav
 from tirecav_core.coupling import CavityBlock
 from tirecav_core.errors import ParameterError, TirecavWarning
@@ -18,7 +19,7 @@ from tirecav_core.secondary import (AIR_VISCOSITY, FLANGED_END_CORRECTION,
                                     screen_impedance, tubes)
 
 SC = 'controls.secondary_cavities.'
-BASE = ModelConfig.default()
+BASE = SEED
 TUBES_ON = BASE.with_values({SC + 'enabled': True})
 PERFORATE = TUBES_ON.with_values({SC + 'screen.model': 'perforate'})
 RHO = BASE.cavity.density
@@ -540,8 +541,8 @@ def test_wheel_angle_must_be_finite():
         tubes(TUBES_ON, float('nan'))
 
 
-def _tirecav(*args):
-    return run_tirecav(*args)
+def _tirecav(command, *args):
+    return run_tirecav(command, '--config', SEED_PRESET_PATH, *args)
 
 
 @pytest.mark.parametrize('override,name', [

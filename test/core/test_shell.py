@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
+from conftest import SEED
 from tirecav_core.errors import ParameterError
 from tirecav_core.parameters import ModelParameters, TireParameters
 from tirecav_core.seed import match_table_2_2
 from tirecav_core.shell import dm_matrix, dm_modes, omega_scale, shell_modes
 
-TIRE = TireParameters()
+TIRE = SEED.tire
 
 
 def test_table_2_2_mode_by_mode():

@@ -5,6 +5,7 @@ import threading
 import numpy as np
 import pytest
 
+from conftest import SEED
 from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
@@ -23,7 +24,7 @@ SMALL = {'model.structure_fmax_hz': 500.0, 'model.cavity_fmax_hz': 900.0,
 @pytest.fixture(scope='module')
 def config():
     """Return the small configuration."""
-    return ModelConfig.default().with_values(SMALL)
+    return SEED.with_values(SMALL)
 
 
 @pytest.fixture(scope='module')

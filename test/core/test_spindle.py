@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
+from conftest import SEED
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig, ModelParameters, TireParameters
 from tirecav_core.shell import dm_modes
 from tirecav_core.spindle import bead_wrench, point_load_wrench, radial_unit
 from tirecav_core.structure import Structure
 
-TIRE = TireParameters()
+TIRE = SEED.tire
 
 
 def _n1_modes(m_max=12, n_max=3):
@@ -106,7 +107,7 @@ def test_bead_reaction_virtual_work_identity():
 @pytest.mark.parametrize('cavity', [False, True], ids=['in-vacuo', 'coupled'])
 def test_static_equilibrium_at_1hz(angle_deg, fraction, cavity):
     """At 1 Hz the spindle carries the unit radial load and its moment (0.5 %)."""
-    cfg = ModelConfig.default().replace(cavity__enabled=cavity,
+    cfg = SEED.replace(cavity__enabled=cavity,
                                         excitation__angle_deg=angle_deg,
                                         excitation__axial_fraction=fraction)
     H = build_model(cfg, 'free').system.frf([1.0], inputs=['force'])[0, :, 0]
@@ -153,7 +154,7 @@ def test_static_correction_convergence():
 def test_right_hand_wheel_is_the_mirror_image():
     """Right wheel: the static load and its moment about the spindle, mirrored in y."""
     theta = np.deg2rad(37.0)
-    cfg = ModelConfig.default().replace(cavity__enabled=False, excitation__angle_deg=37.0,
+    cfg = SEED.replace(cavity__enabled=False, excitation__angle_deg=37.0,
                                         output__wheel_side='right')
     H = build_model(cfg, 'free').system.frf([1.0], inputs=['force'])[0, :, 0]
     # the mirrored tire: load point at y = -(d + x), force e_r(theta) (in the x-z plane)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from conftest import SEED
 from tirecav_core.assembly import Builder
 from tirecav_core.errors import InputError, TirecavError
 from tirecav_core.model import build_model
@@ -77,13 +78,13 @@ def db_deg(H, H_ref, floor=1e-6):
 @pytest.fixture(scope='module')
 def default_model():
     """Return the default deformed tire (cavity on, controls off)."""
-    return build_model(ModelConfig.default())
+    return build_model(SEED)
 
 
 @pytest.fixture(scope='module')
 def controlled_model():
     """Return the default deformed tire with both controls on."""
-    cfg = ModelConfig.default().replace(controls__secondary_cavities__enabled=True,
+    cfg = SEED.replace(controls__secondary_cavities__enabled=True,
                                         controls__acoustic_damping__enabled=True)
     return build_model(cfg)
 

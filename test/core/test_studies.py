@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import SEED, SEED_PRESET_PATH
 from tirecav_cli import run_tirecav
 from tirecav_core.cavity import cavity_modes, speed_of_sound_for_frequency
 from tirecav_core.errors import ParameterError
@@ -16,7 +17,7 @@ from tirecav_core.studies import (cavity_frequency, cavity_peak, local_maxima,
                                   quarter_wave_length, run_study, split_frequencies,
                                   STRUCTURAL_FMAX_HZ)
 
-BASE = ModelConfig.default()
+BASE = SEED
 #: Seed Chapter 4: the cavity resonance 232.6 Hz and its quarter-wave length 0.368 m.
 SEED_F010_HZ = 232.6
 SEED_LENGTH_M = 0.368
@@ -269,7 +270,7 @@ def test_uncoupled_viscous_form_of_the_acoustic_loss_lowers_the_cavity_peak():
 
 
 def _tirecav(*args):
-    return run_tirecav('study', *args)
+    return run_tirecav('study', *args[:1], '--config', SEED_PRESET_PATH, *args[1:])
 
 
 def test_cli_study_writes_png_csv_json(tmp_path):

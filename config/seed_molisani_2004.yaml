@@ -1,0 +1,74 @@
+# The seed's model exactly (L. Molisani, Virginia Tech, 2004): band pinned at the beads,
+# no prestress, 10 mm contact depth, ambient gas (c = 343 m/s, rho = 1.21 kg/m^3), lossless
+# cavity walls, seed Table 2.1 (195/65 R15). Every seed-based test and every figure of
+# docs/validation runs on it: `tirecav --config config/seed_molisani_2004.yaml ...`.
+/**/spindle_loads:
+  ros__parameters:
+    tire:
+      width: 0.195  # Tread band width L_T [m]
+      outer_radius: 0.318  # Tread band (shell) radius a [m]
+      rim_radius: 0.191  # Rim radius b (inner cavity wall) [m]
+      thickness: 0.015  # Shell thickness h [m]
+      spindle_offset: 0.05  # Axial distance d from the inboard bead to the spindle point [m]
+      youngs_modulus: 75000000.0  # Shell Young's modulus E [Pa]
+      density: 1350.0  # Shell density [kg/m^3]
+      loss_factor: 0.03  # Structural loss factor eta (E(1+i eta))
+      poisson_ratio: 0.4  # Poisson ratio nu
+      inflation_pressure: 220000.0  # Inflation (gauge) pressure: band prestress, sidewall stiffness, gas density [Pa]
+      sidewall:
+        model: none  # Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised sidewalls as a foundation, band edges free to move)
+        bulge: 0.0213  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
+        radial_stiffness: 400000.0  # Material radial stiffness of both sidewalls per unit circumference [N/m^2]
+        tangential_stiffness: 40000.0  # Material tangential stiffness of both sidewalls per unit circumference [N/m^2]
+    cavity:
+      enabled: true  # Couple the air cavity (false: in vacuo tire)
+      speed_of_sound: 343.0  # Speed of sound of the cavity gas (0: from cavity.temperature) [m/s]
+      density: 1.21  # Density of the cavity gas (0: from cavity.temperature and tire.inflation_pressure) [kg/m^3]
+      temperature: 293.15  # Temperature of the cavity gas [K]
+      outer_radius: 0.318  # Outer cavity wall (inner liner) radius (0: band inner surface, tire.outer_radius - tire.thickness / 2) [m]
+      boundary_layer_losses: false  # Viscous and thermal boundary-layer losses on the cavity walls (Kirchhoff)
+      loaded_geometry: false  # Deformed tire: the cavity modes see the statically flattened band (split of p = 1)
+    contact:
+      mode: depth  # How the static contact is stated: load (contact.static_load) or depth (contact.static_depth)
+      static_load: 4000.0  # Static wheel load carried by the patch (contact.mode load) [N]
+      static_depth: 0.01  # Static contact depth h_bar (tread deflection at the patch centre; contact.mode depth) [m]
+      enabled: true  # Tire on the road (false: free tire driven by the point force)
+    excitation:
+      axial_fraction: 0.5  # Axial position of the point force as a fraction of the width
+      angle_deg: 0.0  # Angle of the point force from the contact-patch centre, about +y [deg]
+    model:
+      structure_fmax_hz: 1800.0  # Keep shell modes below this frequency [Hz]
+      max_axial_order: 9  # Largest axial order m of shell modes
+      max_circ_order: 45  # Largest circumferential order n of shell modes
+      residual_axial_order: 2000  # Axial orders summed for the static (residual-flexibility) correction
+      cavity_fmax_hz: 1500.0  # Keep acoustic cavity modes below this frequency [Hz]
+      cavity_max_circ_order: 12  # Largest circumferential order p of cavity modes
+      contact_points: 24  # Gauss points across the contact patch (circumferential)
+    output:
+      rim_pressure_path: true  # Add the cavity pressure on the rim to the spindle wrench
+      wheel_side: left  # Side of the car: right mirrors the tire across the x-z plane (fy, mx, mz negated)
+    controls:
+      secondary_cavities:
+        enabled: false  # Rim-mounted secondary cavities (tubes with screens) active
+        angles_deg: [0.0, 90.0]  # Tube mouth angles th_j0 on the wheel, from the patch centre at wheel angle 0 [deg]
+        axial_fraction: 0.5  # Axial position of the tube mouths as a fraction of the width
+        length: 0.368  # Tube length L_j (closed far end) [m]
+        radius: 0.02  # Tube cross-section radius r_j [m]
+        modes: 4  # Acoustic modes kept per tube
+        screen:
+          model: resistive  # Screen impedance model at the tube mouth
+          resistance_rho_c: 0.02  # Resistive screen: resistance as a fraction of rho c
+          thickness: 0.00075  # Perforate screen thickness t [m]
+          hole_radius: 0.00075  # Perforate screen hole radius [m]
+          open_area: 0.2  # Perforate screen open-area ratio (POA)
+      acoustic_damping:
+        enabled: false  # Acoustic damping screens in the cavity active
+        loss_factor: 0.03  # Acoustic loss factor of the cavity modes with damping screens
+    wheel_joint: wheel_joint  # Name of the wheel joint in sensor_msgs/JointState
+    frame_id: wheel_hub  # frame_id of the published wrench
+    max_gap_s: 0.05  # Largest input interval integrated; longer gaps reset the state [s]
+    qos_depth: 1000  # History depth of the input and output topics
+    diagnostics_period_s: 1.0  # Period of /diagnostics [s]
+    reduction:
+      fmax_hz: 1000.0  # Keep state-space modes below this frequency (plus the static correction) [Hz]
+      angle_step_deg: 15.0  # Wheel-angle grid of the precomputed rotating-tube models [deg]
