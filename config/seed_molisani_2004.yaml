@@ -17,9 +17,9 @@
       inflation_pressure: 220000.0  # Inflation (gauge) pressure: band prestress, sidewall stiffness, gas density [Pa]
       sidewall:
         model: none  # Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised sidewalls as a foundation, band edges free to move)
-        bulge: 0.0213  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
-        radial_stiffness: 400000.0  # Material radial stiffness of both sidewalls per unit circumference [N/m^2]
-        tangential_stiffness: 40000.0  # Material tangential stiffness of both sidewalls per unit circumference [N/m^2]
+        bulge: 0.04  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
+        radial_stiffness: 100000.0  # Material radial stiffness of both sidewalls per unit circumference [N/m^2]
+        tangential_stiffness: 20000.0  # Material tangential stiffness of both sidewalls per unit circumference [N/m^2]
     cavity:
       enabled: true  # Couple the air cavity (false: in vacuo tire)
       speed_of_sound: 343.0  # Speed of sound of the cavity gas (0: from cavity.temperature) [m/s]

@@ -12,16 +12,16 @@
       rim_radius: 0.191  # Rim radius b (inner cavity wall) [m]
       thickness: 0.015  # Shell thickness h [m]
       spindle_offset: 0.05  # Axial distance d from the inboard bead to the spindle point [m]
-      youngs_modulus: 75000000.0  # Shell Young's modulus E [Pa]
+      youngs_modulus: 30000000.0  # Shell Young's modulus E [Pa]
       density: 1350.0  # Shell density [kg/m^3]
       loss_factor: 0.03  # Structural loss factor eta (E(1+i eta))
       poisson_ratio: 0.4  # Poisson ratio nu
       inflation_pressure: 220000.0  # Inflation (gauge) pressure: band prestress, sidewall stiffness, gas density [Pa]
       sidewall:
         model: membrane  # Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised sidewalls as a foundation, band edges free to move)
-        bulge: 0.0213  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
-        radial_stiffness: 400000.0  # Material radial stiffness of both sidewalls per unit circumference [N/m^2]
-        tangential_stiffness: 40000.0  # Material tangential stiffness of both sidewalls per unit circumference [N/m^2]
+        bulge: 0.04  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
+        radial_stiffness: 100000.0  # Material radial stiffness of both sidewalls per unit circumference [N/m^2]
+        tangential_stiffness: 20000.0  # Material tangential stiffness of both sidewalls per unit circumference [N/m^2]
     cavity:
       enabled: true  # Couple the air cavity (false: in vacuo tire)
       speed_of_sound: 0.0  # Speed of sound of the cavity gas (0: from cavity.temperature) [m/s]

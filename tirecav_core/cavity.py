@@ -387,18 +387,22 @@ class CavityModes:
         circ = np.where(self.orientation == 1, np.sin(arg), np.cos(arg))
         return self.radial(r) * axial * circ
 
-    def axial_factor(self, m: ArrayLike) -> NDArray:
+    def axial_factor(self, m: ArrayLike, sliding: bool = False) -> NDArray:
         """
-        Axial overlap with the shell's sine modes, in closed form.
+        Axial overlap with the shell's radial modes, in closed form.
 
+        Pinned band (``w ~ sin(m pi x / L)``, the seed):
         ``integral_0^L cos(q pi x / L) sin(m pi x / L) dx``
         ``= L m (1 - (-1)^(m+q)) / (pi (m^2 - q^2))`` for ``m != q``, 0 for ``m = q``
-        (elementary; only ``m + q`` odd couples, seed Tables 3.1-3.2).
+        (elementary; only ``m + q`` odd couples, seed Tables 3.1-3.2). Band on sidewalls
+        (``w ~ cos(m pi x / L)``): orthogonality, ``L delta_mq`` (``L / 2`` for q > 0).
 
         Parameters
         ----------
         m : array_like of int
             Axial orders of the shell modes.
+        sliding : bool
+            True for the band on sidewalls.
 
         Returns
         -------
@@ -411,6 +415,8 @@ class CavityModes:
             raise InputError(f'axial_factor: expected whole axial orders m, got {m!r}')
         mm = m[:, None]
         qq = self.q[None, :].astype(float)
+        if sliding:
+            return np.where(mm == qq, np.where(qq == 0, 1.0, 0.5) * self.width, 0.0)
         odd = (np.abs(mm + qq) % 2) == 1
         den = np.where(odd, mm * mm - qq * qq, 1.0)
         return np.where(odd, 2.0 * self.width * mm / (math.pi * den), 0.0)
@@ -629,6 +635,84 @@ def speed_of_sound_for_frequency(target_hz: float, tire: TireParameters, q: int 
 # --------------------------------------------------------------------------------------
 # Gas
 # --------------------------------------------------------------------------------------
+
+
+#: Prandtl number of air [-] (thermal layer delta_t = delta_v / sqrt(Pr)).
+PRANDTL_AIR = 0.71
+
+
+def air_viscosity(temperature_k: float) -> float:
+    """
+    Return the dynamic viscosity of air [Pa s] by Sutherland's law.
+
+    ``mu = 1.716e-5 (T / 273.15)^1.5 (273.15 + 110.4) / (T + 110.4)`` (White, *Viscous
+    Fluid Flow*, 3rd ed., 2006, eq. 1-36 and Table 1-2); 1.81e-5 Pa s at 20 degC.
+    """
+    t = _positive(temperature_k, 'cavity.temperature')
+    return 1.716e-5 * (t / 273.15) ** 1.5 * (273.15 + 110.4) / (t + 110.4)
+
+
+def boundary_layer_loss_factors(modes: 'CavityModes', temperature_k: float,
+                                gamma: float = 1.4) -> NDArray:
+    """
+    Return the loss factor of each mode from the viscous and thermal wall layers.
+
+    Kirchhoff's boundary-layer losses on rigid walls (Morse and Ingard, *Theoretical
+    Acoustics*, 1968, sec. 6.4; Pierce, *Acoustics*, 1989, sec. 10-4): per unit wall
+    area the time-averaged power is ``rho omega delta_v |u_t|^2 / 4`` (viscous, with the
+    tangential particle velocity ``u_t = grad_t p / (rho omega)``) plus
+    ``(gamma - 1) omega delta_t |p|^2 / (4 rho c^2)`` (thermal), with
+    ``delta_v = sqrt(2 mu / (rho omega))`` and ``delta_t = delta_v / sqrt(Pr)``. Divided
+    by omega times the energy ``int |p|^2 dV / (2 rho c^2)``::
+
+        eta_k = [c^2 delta_v / omega^2 int |grad_t psi|^2 dS
+                 + (gamma - 1) delta_t int psi^2 dS] / (2 int psi^2 dV)
+
+    over the liner, the rim and both side walls, evaluated at the mode's own frequency
+    (exact at each resonance; the layer loss grows as sqrt(omega) away from it). The
+    static (0,0,0) mode gets 0.
+
+    Parameters
+    ----------
+    modes : CavityModes
+        Cavity modes (gas and geometry).
+    temperature_k : float
+        Gas temperature [K] (viscosity by Sutherland's law).
+    gamma : float
+        Ratio of specific heats [-].
+
+    Returns
+    -------
+    ndarray, shape (n_modes,)
+        Loss factors [-].
+
+    """
+    rho, c = modes.density, modes.speed_of_sound
+    b, a, L = modes.inner_radius, modes.outer_radius, modes.width
+    mu = air_viscosity(temperature_k)
+    p = modes.p.astype(float)
+    q = modes.q.astype(float)
+    a_th = np.where(p == 0, 2.0 * np.pi, np.pi)                 # int cos^2(p th)
+    a_th_d = np.where(p == 0, 0.0, np.pi) * p ** 2              # int (d/dth)^2
+    a_x = np.where(q == 0, L, 0.5 * L)                          # int cos^2(q pi x / L)
+    a_x_d = np.where(q == 0, 0.0, 0.5 * L) * (q * np.pi / L) ** 2
+    R_w = modes.radial(np.array([b, a]))                        # (2, n)
+    walls_p2 = sum(r * R_w[i] ** 2 for i, r in enumerate((b, a))) * a_x * a_th
+    walls_g2 = sum(r * R_w[i] ** 2 * (a_x * a_th_d / r ** 2 + a_x_d * a_th)
+                   for i, r in enumerate((b, a)))
+    gx, gw = np.polynomial.legendre.leggauss(48)
+    r = 0.5 * (a - b) * (gx + 1.0) + b
+    w = 0.5 * (a - b) * gw
+    R = modes.radial(r)
+    dR = modes.radial_derivative(r)
+    sides_p2 = 2.0 * (w * r) @ R ** 2 * a_th                    # two side walls, cos^2(0) = 1
+    sides_g2 = 2.0 * ((w * r) @ dR ** 2 * a_th + (w / r) @ R ** 2 * a_th_d)
+    omega = np.where(modes.omega > 0, modes.omega, 1.0)
+    delta_v = np.sqrt(2.0 * mu / (rho * omega))
+    delta_t = delta_v / math.sqrt(PRANDTL_AIR)
+    eta = (c ** 2 * delta_v / omega ** 2 * (walls_g2 + sides_g2)
+           + (gamma - 1.0) * delta_t * (walls_p2 + sides_p2)) / (2.0 * modes.norm)
+    return np.where(modes.omega > 0, eta, 0.0)
 
 
 def gas_properties(temperature_c: float, gauge_pressure_pa: float = 0.0,

@@ -99,7 +99,8 @@ class Patch:
         circ[np.not_equal.outer(np.arange(n_th) % 2, keys[1])] = 0.0
         m_u, m_inv = np.unique(modes.m, return_inverse=True)
         lam = m_u * np.pi / modes.tire.width
-        axial = (P_x * self.x_weights) @ np.sin(np.multiply.outer(self.x_nodes, lam))
+        lx = np.multiply.outer(self.x_nodes, lam)
+        axial = (P_x * self.x_weights) @ (np.cos(lx) if modes.sliding else np.sin(lx))
         G = (circ[:, None, inv.ravel()] * axial[None, :, m_inv.ravel()]) * modes.W
         return G.reshape(n_th * n_x, -1)
 
@@ -110,7 +111,7 @@ def half_angle(tire: TireParameters, static_depth: float) -> float:
 
 
 def contact_patch(tire: TireParameters, contact: ContactParameters,
-                  n_points: int) -> Patch:
+                  n_points: int, half_angle_rad: float = None) -> Patch:
     """
     Return the patch quadrature for the static depth of ``contact``.
 
@@ -122,6 +123,9 @@ def contact_patch(tire: TireParameters, contact: ContactParameters,
         Static depth h_bar.
     n_points : int
         Gauss points across the patch (circumferential).
+    half_angle_rad : float, optional
+        theta_p [rad]; None: the geometric intersection of the undeformed band with the
+        road (seed 2.24), the seed's patch.
 
     """
     h = contact.static_depth
@@ -133,7 +137,7 @@ def contact_patch(tire: TireParameters, contact: ContactParameters,
     if n_points < n_th + 1:
         raise ParameterError('model.contact_points', f'expected at least {n_th + 1} for '
                              f'{n_th} pressure functions, got {n_points}')
-    tp = half_angle(tire, h)
+    tp = half_angle(tire, h) if half_angle_rad is None else float(half_angle_rad)
     gt, wt = legendre.leggauss(n_points)
     gx, wx = legendre.leggauss(AXIAL_POINTS)
     T, X = np.meshgrid(gt, gx, indexing='ij')
@@ -190,14 +194,16 @@ class StaticContact:
     contact_force: NDArray
 
     @classmethod
-    def solve(cls, structure, contact: ContactParameters) -> 'StaticContact':
+    def solve(cls, structure, contact: ContactParameters,
+              depth: float = None) -> 'StaticContact':
         """Solve the static contact of a Structure built with the patch held."""
         patch = structure.patch
         tire = structure.tire
+        depth = contact.static_depth if depth is None else float(depth)
         zero = np.zeros(structure.basis.m.size)
         even = patch.parity == 0          # d is even in theta: odd moments vanish exactly
         d = np.where(even, patch.weights @ prescribed_displacement(
-            tire, contact.static_depth, patch.theta), 0.0)
+            tire, depth, patch.theta), 0.0)
         g = np.where(even, patch.weights @ (-1.0 / np.cos(patch.theta)), 0.0)
         field = structure.static_response(zero, d)
         unit = structure.static_response(zero, g)
@@ -207,7 +213,7 @@ class StaticContact:
         p_q = lam @ patch.basis
         e_r = np.stack([radial_unit(t) for t in patch.theta], axis=1)   # (3, n_q)
         force = e_r @ (p_q * patch.area)
-        return cls(patch=patch, static_depth=contact.static_depth, static_field=field,
+        return cls(patch=patch, static_depth=depth, static_field=field,
                    unit_field=unit, pressure_coefficients=lam,
                    unit_pressure_coefficients=lam_unit, preload=preload,
                    contact_force=force)
@@ -232,6 +238,174 @@ class StaticContact:
         """Return the largest contact pressure on the patch [Pa] (compressive positive)."""
         return float(np.max(-self.pressure()))
 
+    @property
+    def unit_force(self) -> float:
+        """Return the vertical patch force per unit eps with the patch held [N/m]."""
+        force = radial_force(self.patch, self.pressure(self.unit_pressure_coefficients))
+        return float(force[2])
+
+    @property
+    def release_depth(self) -> float:
+        """
+        Return the compression margin W / k [m]: the linearised normal force is zero there.
+
+        The total normal contact force is ``W + k eps`` (k: :attr:`unit_force`, the
+        stiffness of the held patch the dynamics are linearised with); it stops being
+        compressive at ``eps = -W / k``.
+        """
+        return float(self.contact_force[2] / self.unit_force)
+
     def in_contact(self, eps: NDArray) -> NDArray:
-        """Return True where the patch stays on the road: h_bar + eps > 0."""
-        return self.static_depth + np.asarray(eps, dtype=float) > 0.0
+        """Return True where the normal force W + k eps stays compressive (> 0)."""
+        return self.release_depth + np.asarray(eps, dtype=float) > 0.0
+
+    @property
+    def patch_length(self) -> float:
+        """Return the length of the flat patch on the road, 2 (a - h) tan theta_p [m]."""
+        a = self.patch.theta_weights.sum() / (2.0 * self.patch.half_angle)
+        return float(2.0 * (a - self.static_depth) * np.tan(self.patch.half_angle))
+
+    def pressure_on_grid(self, n_theta: int = 81, n_x: int = 41) -> NDArray:
+        """Return the compressive contact pressure [Pa] on a uniform grid of the patch."""
+        n_th, n_xo = PRESSURE_ORDERS
+        t = np.linspace(-1.0, 1.0, n_theta)
+        x = np.linspace(-1.0, 1.0, n_x)
+        P_t = np.array([legendre.legval(t, np.eye(n_th)[r]) for r in range(n_th)])
+        P_x = np.array([legendre.legval(x, np.eye(n_xo)[q]) for q in range(n_xo)])
+        lam = self.pressure_coefficients.reshape(n_th, n_xo)
+        return -np.einsum('rs,ri,sj->ij', lam, P_t, P_x)
+
+    @property
+    def min_pressure(self) -> float:
+        """Return the smallest compressive contact pressure on the patch [Pa]."""
+        return float(self.pressure_on_grid().min())
+
+    @property
+    def mean_pressure(self) -> float:
+        """Return the load over the flat patch area, W / (patch length x width) [Pa]."""
+        width = self.patch.x_weights.sum()
+        return float(self.contact_force[2] / (self.patch_length * width))
+
+
+def radial_force(patch: Patch, p_q: NDArray) -> NDArray:
+    """Return the resultant [N] of an outward pressure p_q [Pa] at the patch points."""
+    e_r = np.stack([-np.sin(patch.theta), np.zeros_like(patch.theta),
+                    -np.cos(patch.theta)])
+    return e_r @ (p_q * patch.area)
+
+
+#: Bracket of the patch half-angle searched by :func:`find_patch` [rad].
+HALF_ANGLE_RANGE = (np.deg2rad(0.5), np.deg2rad(45.0))
+
+
+class PatchProbe:
+    """
+    The static contact of the band on sidewalls for any (depth, half-angle) pair.
+
+    For a patch |theta| < theta_p held on the road plane at depth h (``d(theta) =
+    (a - h) / cos theta - a``, linear in h) the weak-form contact pressure is
+    ``lam = lam_0 + h lam_1`` (the constrained statics of ``structure.py``). The
+    unilateral contact of a band with bending stiffness has no line force at the patch
+    ends: the pressure falls to zero there and the band leaves the road with matching
+    slope (Johnson, *Contact Mechanics*, 1985, sec. 5.8 and 5.9, conforming contact of
+    beams; the patch size is where the edge force vanishes). The patch's ends run
+    straight across the width and the pressure is lowest at its corners (the band's
+    edges leave the road first), so the condition is a zero corner pressure: with
+    ``P_r(theta / theta_p) P_s(2 x / L - 1)`` it is ``e = sum_rs lam_rs (-1)^s`` and
+    the whole patch stays compressive. For each theta_p the depth of zero corner
+    pressure is ``h = -e_0 / e_1``; the load W(theta_p) then fixes theta_p.
+    """
+
+    def __init__(self, tire: TireParameters, model) -> None:
+        from tirecav_core.structure import Structure
+        self.tire = tire
+        self.model = model
+        self.structure = Structure(tire, model, static_sets=True)
+
+    def parts(self, theta_p: float):
+        """Return (end pressure, vertical load) at h = 0 and per unit h [Pa, N]."""
+        st = self.structure
+        patch = contact_patch(self.tire, ContactParameters(static_depth=1e-3),
+                              self.model.contact_points, half_angle_rad=theta_p)
+        G = patch.constraint_matrix(st.basis)
+        flex = (G / st.k) @ G.T
+        even = patch.parity == 0
+        a = self.tire.outer_radius
+        d0 = np.where(even, patch.weights @ (a / np.cos(patch.theta) - a), 0.0)
+        d1 = np.where(even, patch.weights @ (-1.0 / np.cos(patch.theta)), 0.0)
+        lam = np.linalg.solve(flex, np.column_stack([d0, d1]))
+        n_th, n_x = PRESSURE_ORDERS
+        corner = np.tile((-1.0) ** np.arange(n_x), n_th)       # P_r(1) P_s(-1)
+        edge = corner @ lam
+        load = np.array([radial_force(patch, lam[:, k] @ patch.basis)[2] for k in (0, 1)])
+        return edge, load
+
+    def depth_for(self, theta_p: float) -> float:
+        """Return the depth h at which the patch corners carry no pressure [m]."""
+        edge, _ = self.parts(theta_p)
+        return float(-edge[0] / edge[1])
+
+    def load_for(self, theta_p: float) -> float:
+        """Return the wheel load W [N] of the patch theta_p with zero corner pressure."""
+        edge, load = self.parts(theta_p)
+        return float(load[0] - edge[0] / edge[1] * load[1])
+
+    def edge_pressure(self, theta_p: float, depth: float) -> float:
+        """Return the outward pressure at the patch corners [Pa]."""
+        edge, _ = self.parts(theta_p)
+        return float(edge[0] + depth * edge[1])
+
+
+def find_patch(tire: TireParameters, contact: ContactParameters, model):
+    """
+    Return (theta_p [rad], h [m]) of the unilateral static contact of the band on sidewalls.
+
+    ``contact.mode`` ``load``: theta_p solves W(theta_p) = ``contact.static_load``;
+    ``depth``: the end pressure vanishes at ``contact.static_depth``. Brent's method on
+    :class:`PatchProbe` (to 1e-10 rad); the load and the end condition hold to round-off
+    at the root.
+    """
+    from scipy.optimize import brentq
+    probe = _probe(tire, model)
+    lo, hi = HALF_ANGLE_RANGE
+    if contact.mode == 'load':
+        def f(t):
+            return probe.load_for(t) - contact.static_load
+        name = 'contact.static_load'
+    else:
+        def f(t):
+            return probe.edge_pressure(t, contact.static_depth)
+        name = 'contact.static_depth'
+    f_lo, f_hi = f(lo), f(hi)
+    if not f_lo * f_hi < 0.0:
+        raise ParameterError(name, 'no contact patch between '
+                             f'{np.degrees(lo):g} and {np.degrees(hi):g} deg satisfies it')
+    theta_p = brentq(f, lo, hi, xtol=1e-10)
+    depth = probe.depth_for(theta_p) if contact.mode == 'load' else contact.static_depth
+    return float(theta_p), float(depth)
+
+
+def vertical_stiffness(tire: TireParameters, model, theta_p: float,
+                       step: float = 1e-3) -> float:
+    """
+    Return dW/dh [N/m] along the unilateral states (the patch free to grow).
+
+    Central difference in theta_p of W and h (both smooth in theta_p), relative step
+    ``step``.
+    """
+    probe = _probe(tire, model)
+    t1, t2 = theta_p * (1.0 - step), theta_p * (1.0 + step)
+    return float((probe.load_for(t2) - probe.load_for(t1))
+                 / (probe.depth_for(t2) - probe.depth_for(t1)))
+
+
+_PROBES: dict = {}
+
+
+def _probe(tire: TireParameters, model) -> PatchProbe:
+    key = (tire, model)
+    if key not in _PROBES:
+        if len(_PROBES) > 4:
+            _PROBES.clear()
+        _PROBES[key] = PatchProbe(tire, model)
+    return _PROBES[key]

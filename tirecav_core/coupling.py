@@ -58,9 +58,9 @@ def coupling_matrix(shell: ShellModes, cavity: CavityModes) -> NDArray:
     ndarray, shape (n_shell, n_cavity)
 
     """
-    a = shell.tire.outer_radius
+    a = cavity.outer_radius                 # the liner: the band's mid-surface for the seed
     R_a = cavity.radial(np.array([a]))[0]                       # (n_cav,)
-    ax = cavity.axial_factor(shell.m)                           # (n_shell, n_cav)
+    ax = cavity.axial_factor(shell.m, sliding=shell.sliding)    # (n_shell, n_cav)
     same_order = shell.n[:, None] == cavity.p[None, :]
     same_orient = shell.family[:, None] == cavity.orientation[None, :]
     circ = np.where(shell.n[:, None] == 0, 2.0 * np.pi, np.pi)
@@ -179,7 +179,8 @@ def _coupling_terms(structure: Structure, gas, fmax_hz: float, max_circ_order: i
 
 
 def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case: str,
-               unit_field: Optional[NDArray] = None) -> CavityModes:
+               unit_field: Optional[NDArray] = None,
+               static_field: Optional[NDArray] = None) -> CavityModes:
     """
     Add the acoustic block, its coupling, sources and outputs to the builder.
 
@@ -195,6 +196,8 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
         ``free`` or ``deformed``.
     unit_field : ndarray, optional
         Static-basis field of the held patch per unit eps (deformed case).
+    static_field : ndarray, optional
+        Static-basis field of the loaded tire (deformed case, ``cavity.loaded_geometry``).
 
     Returns
     -------
@@ -233,8 +236,15 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
     Ka = Ma * cav.omega ** 2
     damping = config.acoustic_damping
     eta_a = damping.loss_factor if damping.enabled else 0.0
-    builder.add_block('cavity', cav.labels(), M=np.diag(Ma), K=np.diag(Ka),
-                      K_loss=np.diag(eta_a * Ka))
+    if gas.boundary_layer_losses:
+        from tirecav_core.cavity import boundary_layer_loss_factors
+        eta_a = eta_a + boundary_layer_loss_factors(cav, gas.temperature)
+    Ma, Ka = np.diag(Ma), np.diag(Ka)
+    if case == 'deformed' and gas.loaded_geometry and unit_field is not None:
+        dM, dK = loaded_cavity(structure, cav, static_field, rc2, gas.density)
+        Ma, Ka = Ma + dM, Ka + dK
+    builder.add_block('cavity', cav.labels(), M=Ma, K=Ka,
+                      K_loss=eta_a * np.diag(Ka)[:, None] * np.eye(len(Ka)))
     builder.couple('K', 'structure', 'cavity', -S_d)
     builder.couple('M', 'cavity', 'structure', S_d.T)
     # Static correction of the pressure loads on the truncated shell modes.
@@ -250,3 +260,65 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
     return CavityBlock(modes=modes, dynamic=cav, gas_stiffness=rc2 / modes.norm[k0],
                        s0=S_dyn[:, k0].copy(), uniform_output=R[:, k0].copy(),
                        volume=float(modes.norm[k0]), uniform_input=uniform_input)
+
+
+#: Liner quadrature of the loaded-cavity perturbation: equispaced angles, Gauss points
+#: across the width.
+LOADED_ANGLES = 720
+LOADED_AXIAL = 24
+
+
+def liner_displacement(structure: Structure, field: NDArray, x: NDArray,
+                       theta: NDArray) -> NDArray:
+    """Return the radial displacement [m] of a static-basis field on a (x, theta) grid."""
+    b = structure.basis
+    keep = np.flatnonzero(np.abs(field * b.W) > 1e-12 * np.max(np.abs(field * b.W)))
+    sub = b.subset(keep)
+    _, ax = sub.axial(x)                                     # (n_x, n_keep)
+    ang, _ = sub._angular(theta)                             # (n_th, n_keep)
+    return (ax * (field[keep] * sub.W)) @ ang.T              # (n_x, n_th)
+
+
+def loaded_cavity(structure: Structure, cav: CavityModes, field: NDArray, rc2: float,
+                  density: float):
+    """
+    Return (dM, dK) of the cavity modes in the statically flattened tire.
+
+    Rayleigh-Ritz with the modes of the undeformed annulus on the deformed domain
+    (Morse and Ingard, *Theoretical Acoustics*, 1968, sec. 9.4 on boundary
+    perturbations): the acoustic mass ``int psi_k psi_l dV / (rho c^2)`` and stiffness
+    ``int grad psi_k . grad psi_l dV / rho`` change by the thin layer the liner's static
+    radial displacement w_s adds (w_s > 0) or removes (w_s < 0)::
+
+        dM_kl = int_S psi_k psi_l w_s dS / (rho c^2)
+        dK_kl = int_S grad psi_k . grad psi_l w_s dS / rho
+
+    At the patch the p = 1 mode with its pressure antinode there (cos, vertical) loses
+    potential energy and rises; the one with its node there (sin, fore-aft) loses
+    kinetic energy and falls: fore-aft below vertical, the split of a loaded tire.
+    """
+    a = cav.outer_radius
+    gx, gw = np.polynomial.legendre.leggauss(LOADED_AXIAL)
+    x = 0.5 * cav.width * (gx + 1.0)
+    wx = 0.5 * cav.width * gw
+    theta = np.arange(LOADED_ANGLES) * (2.0 * np.pi / LOADED_ANGLES)
+    wt = 2.0 * np.pi / LOADED_ANGLES
+    w_s = liner_displacement(structure, field, x, theta)    # (n_x, n_th)
+    R = cav.radial(np.array([a]))[0]                         # (n,)
+    kq = cav.q * np.pi / cav.width
+    X = np.cos(np.multiply.outer(x, kq))                     # (n_x, n)
+    dX = -kq * np.sin(np.multiply.outer(x, kq))
+    pt = np.multiply.outer(theta, cav.p)
+    T = np.where(cav.orientation == 1, np.sin(pt), np.cos(pt))          # (n_th, n)
+    dT = cav.p * np.where(cav.orientation == 1, np.cos(pt), -np.sin(pt))
+    wgt = w_s * (wx[:, None] * wt * a)                      # (n_x, n_th) dS w_s
+
+    # psi_k psi_l = R_k R_l X_k X_l T_k T_l: sum over the grid by two contractions
+    def pair(Fx, Ft, Gx, Gt):
+        A = np.einsum('ij,ik,il->jkl', wgt, Fx, Gx)          # (n_th, n, n)
+        return np.einsum('jkl,jk,jl->kl', A, Ft, Gt)
+    RR = np.outer(R, R)
+    dM = RR * pair(X, T, X, T) / rc2
+    grad = pair(dX, T, dX, T) + pair(X, dT, X, dT) / a ** 2
+    dK = RR * grad / density
+    return 0.5 * (dM + dM.T), 0.5 * (dK + dK.T)

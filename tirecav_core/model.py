@@ -148,7 +148,8 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     if config.cavity.enabled:
         from tirecav_core.coupling import add_cavity
         block = add_cavity(builder, structure, config, case,
-                           contact.unit_field if contact is not None else None)
+                           contact.unit_field if contact is not None else None,
+                           contact.static_field if contact is not None else None)
         cavity = block.modes
         if config.secondary_cavities.enabled:
             from tirecav_core.secondary import add_secondary_cavities
@@ -163,6 +164,18 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     return TireModel(config=config, case=case, wheel_angle_rad=float(wheel_angle_rad),
                      system=system, structure=structure, cavity=cavity, contact=contact,
                      preload=preload)
+
+
+def release_depth(config: ModelConfig) -> float:
+    """
+    Return W / k [m]: the compression margin at which the normal contact force vanishes.
+
+    W is the static wheel load and k the vertical force per unit eps of the held patch
+    (the stiffness the dynamics are linearised with), so the total normal force
+    ``W + k eps`` stops being compressive at ``eps = -W / k`` (``StaticContact``).
+    """
+    _, contact = _structure(config.tire, config.model, config.contact)
+    return contact.release_depth
 
 
 #: Sign of each wrench component under the mirror y -> -y: forces are vectors, moments
@@ -194,10 +207,19 @@ def _structure(tire, model, contact):
     """
     if contact is None:
         return Structure(tire, model), None
-    from tirecav_core.contact import contact_patch, StaticContact
-    patch = contact_patch(tire, contact, model.contact_points)
+    from tirecav_core.contact import contact_patch, find_patch, StaticContact
+    if contact.mode == 'depth' and tire.sidewall_model == 'none':
+        # The seed: the patch is the intersection of the undeformed band with the road.
+        patch = contact_patch(tire, contact, model.contact_points)
+        structure = Structure(tire, model, patch)
+        return structure, StaticContact.solve(structure, contact)
+    if tire.sidewall_model == 'none':
+        raise ParameterError('contact.mode', 'a load-set patch needs sidewalls '
+                             '(tire.sidewall.model membrane); the pinned band takes depth')
+    theta_p, depth = find_patch(tire, contact, model)
+    patch = contact_patch(tire, contact, model.contact_points, half_angle_rad=theta_p)
     structure = Structure(tire, model, patch)
-    return structure, StaticContact.solve(structure, contact)
+    return structure, StaticContact.solve(structure, contact, depth)
 
 
 def _add_residual_modes(builder: Builder, structure: Structure, acc_loads: dict,

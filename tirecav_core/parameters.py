@@ -159,7 +159,7 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
     _p('tire.thickness', 'float', 0.015, 'm', 'Shell thickness h', high=0.5, **_POS),
     _p('tire.spindle_offset', 'float', 0.05, 'm',
        'Axial distance d from the inboard bead to the spindle point', low=0.0, high=2.0),
-    _p('tire.youngs_modulus', 'float', 75.0e6, 'Pa', "Shell Young's modulus E",
+    _p('tire.youngs_modulus', 'float', 30.0e6, 'Pa', "Shell Young's modulus E",
        high=1e12, **_POS),
     _p('tire.density', 'float', 1350.0, 'kg/m^3', 'Shell density', high=1e5, **_POS),
     _p('tire.loss_factor', 'float', 0.03, '-', 'Structural loss factor eta (E(1+i eta))',
@@ -174,12 +174,12 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        'Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised '
        'sidewalls as a foundation, band edges free to move)',
        choices=('none', 'membrane')),
-    _p('tire.sidewall.bulge', 'float', 0.0213, 'm',
+    _p('tire.sidewall.bulge', 'float', 0.04, 'm',
        'Axial bulge of each sidewall arc beyond the bead-to-belt chord', high=0.5, **_POS),
-    _p('tire.sidewall.radial_stiffness', 'float', 4.0e5, 'N/m^2',
+    _p('tire.sidewall.radial_stiffness', 'float', 1.0e5, 'N/m^2',
        'Material radial stiffness of both sidewalls per unit circumference', low=0.0,
        high=1e10),
-    _p('tire.sidewall.tangential_stiffness', 'float', 4.0e4, 'N/m^2',
+    _p('tire.sidewall.tangential_stiffness', 'float', 2.0e4, 'N/m^2',
        'Material tangential stiffness of both sidewalls per unit circumference', low=0.0,
        high=1e10),
     # Cavity gas.
@@ -463,17 +463,17 @@ class TireParameters:
     rim_radius: float = 0.191
     thickness: float = 0.015
     spindle_offset: float = 0.05
-    youngs_modulus: float = 75.0e6
+    youngs_modulus: float = 30.0e6
     density: float = 1350.0
     loss_factor: float = 0.03
     poisson_ratio: float = 0.4
     inflation_pressure: float = 2.2e5
     sidewall_model: str = field(default='membrane', metadata={'name': 'tire.sidewall.model'})
-    sidewall_bulge: float = field(default=0.0213, metadata={'name': 'tire.sidewall.bulge'})
+    sidewall_bulge: float = field(default=0.04, metadata={'name': 'tire.sidewall.bulge'})
     sidewall_radial_stiffness: float = field(
-        default=4.0e5, metadata={'name': 'tire.sidewall.radial_stiffness'})
+        default=1.0e5, metadata={'name': 'tire.sidewall.radial_stiffness'})
     sidewall_tangential_stiffness: float = field(
-        default=4.0e4, metadata={'name': 'tire.sidewall.tangential_stiffness'})
+        default=2.0e4, metadata={'name': 'tire.sidewall.tangential_stiffness'})
 
     def __post_init__(self) -> None:
         _check_fields(self, 'tire.')

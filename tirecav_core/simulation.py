@@ -23,10 +23,11 @@ Bad-input rules (one status per sample; ``docs/time-domain.md``):
     this sample's input, which becomes the new start (no transient is invented over
     the gap).
 ``loss_of_contact``
-    ``h_bar + eps <= 0`` with ``eps = road - hub``: the tire would leave the road. The
-    road input is replaced by ``hub - h_bar`` (the patch just touches: zero total
-    contact depth), the wrench is computed with it and the sample is flagged; a linear
-    model cannot describe the flight phase.
+    The total normal contact force ``W + k eps`` (static load W, held-patch stiffness k,
+    ``eps = road - hub``) is no longer compressive, i.e. ``W / k + eps <= 0``: the tire
+    would leave the road. The road input is replaced by ``hub - W / k`` (zero normal
+    force), the wrench is computed with it and the sample is flagged; a linear model
+    cannot describe the flight phase.
 
 Intervals are measured in whole nanoseconds (the resolution of ROS stamps), so that
 equal intervals share one cached discretization and :meth:`Simulator.run` reproduces
@@ -232,7 +233,10 @@ class Simulator:
             'controls.acoustic_damping.enabled': config.acoustic_damping.enabled,
             'controls.acoustic_damping.loss_factor': config.acoustic_damping.loss_factor,
         }
-        self._h_bar = config.contact.static_depth if case == 'deformed' else None
+        # Loss of contact is judged by force: the normal force W + k eps of the static
+        # state stops being compressive at eps = -W / k (StaticContact.release_depth).
+        from tirecav_core.model import release_depth
+        self._h_bar = release_depth(config) if case == 'deformed' else None
         self._turning = self._dependent(self._combo_key(self._controls))
         self._mirror = mirror_partners(config.secondary_cavities.angles_deg, self.n_angles)
         # (id of a modal system, interval [ns]) -> (that system, its regular discretization)
@@ -626,8 +630,9 @@ class Simulator:
         """Return the (clipped) input vector, status and message of valid numbers."""
         if self._h_bar is not None and self._h_bar + (road - hub) <= 0.0:
             clipped = hub - self._h_bar
-            msg = (f'loss of contact: h_bar + road - hub = {self._h_bar + road - hub:.6g} m '
-                   f'<= 0; road clipped from {road:.6g} m to {clipped:.6g} m')
+            msg = (f'loss of contact: normal force W + k (road - hub) is not compressive '
+                   f'(W / k + road - hub = {self._h_bar + road - hub:.6g} m <= 0); road '
+                   f'clipped from {road:.6g} m to {clipped:.6g} m')
             return np.array([clipped, hub]), LOSS_OF_CONTACT, msg
         return np.array([road, hub]), OK, ''
 

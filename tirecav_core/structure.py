@@ -59,15 +59,16 @@ class Structure:
     """
 
     def __init__(self, tire: TireParameters, model: ModelParameters,
-                 patch=None) -> None:
+                 patch=None, static_sets: bool = False) -> None:
         self.tire = tire
         self.model = model
         pairs = set()
         m_low = 0 if sliding_edges(tire) else 1
         for n in (0, 1):
             pairs.update((m, n) for m in range(m_low, model.residual_axial_order + 1))
-        m_ret = max(model.max_axial_order, STATIC_AXIAL if patch is not None else 0)
-        n_ret = max(model.max_circ_order, STATIC_CIRC if patch is not None else 0)
+        big = patch is not None or static_sets
+        m_ret = max(model.max_axial_order, STATIC_AXIAL if big else 0)
+        n_ret = max(model.max_circ_order, STATIC_CIRC if big else 0)
         pairs.update((m, n) for m in range(m_low, m_ret + 1) for n in range(0, n_ret + 1))
         mm, nn = np.array(sorted(pairs)).T
         self.basis: ShellModes = dm_modes(tire, mm, nn)
@@ -309,5 +310,7 @@ def rigid_projection(modes: ShellModes) -> NDArray:
         out[k] = rho_h_a * (modes.U * iu * (su1 if gu else su0)
                             + modes.V * iv * (sw1 if gv else sw0)
                             + modes.W * iw * (sw1 if gw else sw0))
+    # Only n <= 1 meets a rigid motion; the equispaced rule would alias n = 15, 17, ...
+    out[:, modes.n > 1] = 0.0
     out[np.abs(out) < 1e-14 * np.max(np.abs(out))] = 0.0
     return out

@@ -5,11 +5,11 @@ import json
 import math
 import warnings
 
+from conftest import SEED, SEED_PRESET_PATH
 import numpy as np
 import pytest
 from scipy.special import jvp, yvp
 
-from conftest import SEED, SEED_PRESET_PATH
 from tirecav_cli import run_tirecav
 from tirecav_core.cavity import (blevins_frequency, cavity_modes, cross_product_residual,
                                  cross_product_roots, gas_properties, gas_temperature_c,

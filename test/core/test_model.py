@@ -1,14 +1,13 @@
 """The coupled tire-cavity model: coupling, oracle, passivity, reciprocity, seed findings."""
 
+from conftest import SEED
 import numpy as np
 import pytest
 
-from conftest import SEED
 from tirecav_core.cavity import cavity_modes
 from tirecav_core.coupling import coupling_matrix, rim_wrench
 from tirecav_core.errors import ParameterError
 from tirecav_core.model import build_model
-from tirecav_core.parameters import ModelConfig
 from tirecav_core.shell import dm_modes
 from tirecav_core.validation import cavity_peak
 
@@ -234,15 +233,18 @@ def test_static_contact(deformed):
     # 0.5 %: the bead reactions of the static field against the patch pressure
     assert c.preload[2] == pytest.approx(c.contact_force[2], rel=0.005)
     assert c.wheel_load > 0 and c.peak_pressure > 0
-    assert c.in_contact(-0.005) and not c.in_contact(-0.01) and not c.in_contact(-0.02)
+    # loss of contact by force: W + k eps > 0 with k the held patch's vertical stiffness
+    k = (deformed.structure.output_basis @ c.unit_field)[2]
+    assert c.release_depth == pytest.approx(c.contact_force[2] / k, rel=0.005)
+    assert c.in_contact(-0.999 * c.release_depth) and not c.in_contact(-c.release_depth)
 
 
 @pytest.mark.parametrize('values, name', [
     ({'contact.static_depth': 0.2}, 'contact.static_depth'),
     ({'contact.static_depth': float('nan')}, 'contact.static_depth'),
     ({'cavity.speed_of_sound': -1.0}, 'cavity.speed_of_sound'),
-    ({'cavity.density': 0.0}, 'cavity.density'),
-], ids=['depth-over-section', 'nan-depth', 'negative-c', 'zero-density'])
+    ({'cavity.density': -1.0}, 'cavity.density'),
+], ids=['depth-over-section', 'nan-depth', 'negative-c', 'negative-density'])
 def test_bad_input(values, name):
     """Bad values raise ParameterError naming the parameter."""
     with pytest.raises(ParameterError, match=name.replace('.', r'\.')):

@@ -22,15 +22,16 @@ def test_default_config_file_matches_registry(tmp_path):
     assert ModelConfig.from_yaml(path).tire == TireParameters()
 
 
-def test_seed_table_2_1_is_the_default():
-    """The embedded tire is seed Table 2.1 (shipped transcription)."""
+def test_seed_table_2_1_is_the_seed_preset():
+    """The seed preset's tire is seed Table 2.1 (shipped transcription)."""
     import os
     import yaml
     import tirecav_core
     path = os.path.join(os.path.dirname(tirecav_core.__file__), 'data', 'seed_table_2_1.yaml')
     with open(path) as f:
         table = yaml.safe_load(f)
-    assert TireParameters(**table) == TireParameters()
+    from conftest import SEED
+    assert TireParameters(**table, sidewall_model='none') == SEED.tire
 
 
 def test_overrides_have_yaml_types():

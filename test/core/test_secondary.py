@@ -4,17 +4,17 @@ from dataclasses import fields, replace
 import math
 import warnings
 
+from conftest import SEED, SEED_PRESET_PATH
 import numpy as np
 import pytest
 from scipy import linalg
 from scipy.optimize import brentq
 
-from conftest import SEED, SEED_PRESET_PATH
 from tirecav_cli import run_tirecav
 from tirecav_core.coupling import CavityBlock
 from tirecav_core.errors import ParameterError, TirecavWarning
 from tirecav_core.model import build_model
-from tirecav_core.parameters import ModelConfig, ScreenParameters
+from tirecav_core.parameters import ScreenParameters
 from tirecav_core.secondary import (AIR_VISCOSITY, FLANGED_END_CORRECTION,
                                     screen_impedance, tubes)
 

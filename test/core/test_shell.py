@@ -1,9 +1,9 @@
 """Donnell-Mushtari shell modes: seed Table 2.2, orthogonality, closed forms."""
 
+from conftest import SEED
 import numpy as np
 import pytest
 
-from conftest import SEED
 from tirecav_core.errors import ParameterError
 from tirecav_core.parameters import ModelParameters, TireParameters
 from tirecav_core.seed import match_table_2_2

@@ -2,13 +2,12 @@
 
 import threading
 
+from conftest import SEED
 import numpy as np
 import pytest
 
-from conftest import SEED
 from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.model import build_model
-from tirecav_core.parameters import ModelConfig
 from tirecav_core.simulation import (map_state, mirror_partners, mirror_transform,
                                      SILENT_RTOL, Simulator, STATUSES)
 from tirecav_core.statespace import ModalStateSpace
@@ -155,14 +154,15 @@ def test_long_gap_resets_to_static(fresh):
 
 def test_loss_of_contact_clips_to_touching(fresh):
     """
-    h_bar + eps <= 0 is flagged; the wrench is that of a patch that just touches.
+    W + k eps <= 0 is flagged; the wrench is that of a patch at zero normal force.
 
-    The road is clipped to hub - h_bar: from static equilibrium the perturbation wrench
-    is the static gain times eps = -h_bar, the same as for a road exactly at -h_bar
-    (which is itself a loss of contact, h_bar + eps = 0).
+    The road is clipped to hub - W / k: from static equilibrium the perturbation wrench
+    is the static gain times eps = -W / k, the same as for a road exactly at -W / k
+    (which is itself a loss of contact, W + k eps = 0).
     """
     sim = fresh
-    h_bar = sim._config.contact.static_depth
+    h_bar = build_model(sim._config, 'deformed').contact.release_depth
+    assert 0.0 < h_bar < sim._config.contact.static_depth
     r = sim.step(0.0, -2 * h_bar)
     assert r.status == 'loss_of_contact' and 'clipped' in r.message
     static = sim.variant.modal.dc_gain() @ np.array([-h_bar, 0.0])

@@ -1,11 +1,11 @@
 """Bead reactions and the spindle wrench of the free tire (model-notes item 3)."""
 
+from conftest import SEED
 import numpy as np
 import pytest
 
-from conftest import SEED
 from tirecav_core.model import build_model
-from tirecav_core.parameters import ModelConfig, ModelParameters, TireParameters
+from tirecav_core.parameters import ModelParameters
 from tirecav_core.shell import dm_modes
 from tirecav_core.spindle import bead_wrench, point_load_wrench, radial_unit
 from tirecav_core.structure import Structure
@@ -108,8 +108,8 @@ def test_bead_reaction_virtual_work_identity():
 def test_static_equilibrium_at_1hz(angle_deg, fraction, cavity):
     """At 1 Hz the spindle carries the unit radial load and its moment (0.5 %)."""
     cfg = SEED.replace(cavity__enabled=cavity,
-                                        excitation__angle_deg=angle_deg,
-                                        excitation__axial_fraction=fraction)
+                       excitation__angle_deg=angle_deg,
+                       excitation__axial_fraction=fraction)
     H = build_model(cfg, 'free').system.frf([1.0], inputs=['force'])[0, :, 0]
     theta = np.deg2rad(angle_deg)
     load = point_load_wrench(TIRE, fraction * TIRE.width, theta, radial_unit(theta))
@@ -155,7 +155,7 @@ def test_right_hand_wheel_is_the_mirror_image():
     """Right wheel: the static load and its moment about the spindle, mirrored in y."""
     theta = np.deg2rad(37.0)
     cfg = SEED.replace(cavity__enabled=False, excitation__angle_deg=37.0,
-                                        output__wheel_side='right')
+                       output__wheel_side='right')
     H = build_model(cfg, 'free').system.frf([1.0], inputs=['force'])[0, :, 0]
     # the mirrored tire: load point at y = -(d + x), force e_r(theta) (in the x-z plane)
     e_r = radial_unit(theta)

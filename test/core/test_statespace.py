@@ -1,14 +1,13 @@
 """Tests of tirecav_core.statespace: modal form, B_acc elimination, discretization."""
 
+from conftest import SEED
 import numpy as np
 import pytest
 from scipy import signal
 
-from conftest import SEED
 from tirecav_core.assembly import Builder
 from tirecav_core.errors import InputError, TirecavError
 from tirecav_core.model import build_model
-from tirecav_core.parameters import ModelConfig
 from tirecav_core.simulation import HOLD
 from tirecav_core.statespace import (BAND_RTOL, continuous, CUBIC_LEBESGUE_MAX, lagrange_nodes,
                                      lebesgue_constant, ModalStateSpace)
@@ -85,7 +84,7 @@ def default_model():
 def controlled_model():
     """Return the default deformed tire with both controls on."""
     cfg = SEED.replace(controls__secondary_cavities__enabled=True,
-                                        controls__acoustic_damping__enabled=True)
+                       controls__acoustic_damping__enabled=True)
     return build_model(cfg)
 
 

@@ -4,14 +4,13 @@ import csv
 import json
 import math
 
+from conftest import SEED, SEED_PRESET_PATH
 import numpy as np
 import pytest
 
-from conftest import SEED, SEED_PRESET_PATH
 from tirecav_cli import run_tirecav
 from tirecav_core.cavity import cavity_modes, speed_of_sound_for_frequency
 from tirecav_core.errors import ParameterError
-from tirecav_core.parameters import ModelConfig
 from tirecav_core.secondary import FLANGED_END_CORRECTION
 from tirecav_core.studies import (cavity_frequency, cavity_peak, local_maxima,
                                   quarter_wave_length, run_study, split_frequencies,

@@ -4,8 +4,6 @@ import argparse
 
 import numpy as np
 
-from tirecav_core.contact import contact_patch, StaticContact
-from tirecav_core.structure import Structure
 from tirecav_ros.cli.common import add_config_args, load_config, write_json
 
 
@@ -19,19 +17,50 @@ def register(subparsers) -> None:
 
 def static_state(config) -> dict:
     """Return the static contact results as a dict (SI units, angle in degrees)."""
-    patch = contact_patch(config.tire, config.contact, config.model.contact_points)
-    structure = Structure(config.tire, config.model, patch)
-    contact = StaticContact.solve(structure, config.contact)
+    from tirecav_core.model import _structure
+    structure, contact = _structure(config.tire, config.model, config.contact)
     return {
-        'static_depth_m': config.contact.static_depth,
+        'contact_mode': config.contact.mode,
+        'static_depth_m': contact.static_depth,
         'patch_half_angle_deg': contact.half_angle_deg,
+        'patch_length_m': contact.patch_length,
         'wheel_load_n': contact.wheel_load,
         'contact_force_n': float(contact.contact_force[2]),
         'peak_contact_pressure_pa': contact.peak_pressure,
+        'min_contact_pressure_pa': contact.min_pressure,
+        'mean_contact_pressure_pa': contact.mean_pressure,
         'preload_wrench': [float(v) for v in contact.preload],
         'contact_stiffness_n_per_m': float(
             (structure.output_basis @ contact.unit_field)[2]),
+        'vertical_stiffness_n_per_m': _free_stiffness(config, contact),
+        'rolling_radius_m': rolling_radius(config.tire, contact.static_depth),
+        'release_depth_m': contact.release_depth,
     }
+
+
+def rolling_radius(tire, depth: float) -> float:
+    """
+    Return the effective rolling radius r_0 - h / 3 [m] of a belted radial tire.
+
+    Pacejka, *Tire and Vehicle Dynamics* (2nd ed., 2006), sec. 9.2 (effective rolling
+    radius of the SWIFT model: about a third of the deflection below the free radius).
+    """
+    return float(tire.outer_radius - depth / 3.0)
+
+
+def _free_stiffness(config, contact) -> float:
+    """Return dW/dh [N/m] with the patch free to grow (central difference)."""
+    if config.tire.sidewall_model != 'none':
+        from tirecav_core.contact import vertical_stiffness
+        return vertical_stiffness(config.tire, config.model, contact.patch.half_angle)
+    # The seed's patch is the geometric intersection: rebuild it at h (1 -+ 1e-3).
+    from tirecav_core.model import _structure
+    h = contact.static_depth
+    loads = []
+    for dh in (-1e-3 * h, 1e-3 * h):
+        c = config.with_values({'contact.static_depth': h + dh}).contact
+        loads.append(_structure(config.tire, config.model, c)[1].wheel_load)
+    return float((loads[1] - loads[0]) / (2e-3 * h))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +73,13 @@ def run(args: argparse.Namespace) -> int:
     print(f'patch half-angle       {state["patch_half_angle_deg"]:10.2f} deg')
     print(f'static wheel load      {state["wheel_load_n"]:10.1f} N')
     print(f'peak contact pressure  {state["peak_contact_pressure_pa"] / 1e3:10.1f} kPa')
-    print(f'static stiffness       {state["contact_stiffness_n_per_m"] / 1e3:10.1f} kN/m')
+    print(f'patch length           {state["patch_length_m"] * 1e3:10.1f} mm')
+    print(f'min / mean pressure    {state["min_contact_pressure_pa"] / 1e3:10.1f} / '
+          f'{state["mean_contact_pressure_pa"] / 1e3:.1f} kPa')
+    print(f'held-patch stiffness   {state["contact_stiffness_n_per_m"] / 1e3:10.1f} kN/m')
+    print(f'vertical stiffness     {state["vertical_stiffness_n_per_m"] / 1e3:10.1f} kN/m '
+          '(patch free to grow)')
+    print(f'rolling radius         {state["rolling_radius_m"] * 1e3:10.1f} mm')
     print('preload (fx fy fz mx my mz) ' + ' '.join(
         f'{v:.4g}' for v in np.asarray(state['preload_wrench'])))
     return 0
