@@ -1,0 +1,129 @@
+"""The real tire: sidewalls, inflation prestress, load-set contact, gas state, split (issue 14)."""
+
+import numpy as np
+import pytest
+
+from conftest import SEED, SEED_PRESET_PATH
+from tirecav_core.cavity import gas_properties
+from tirecav_core.contact import vertical_stiffness
+from tirecav_core.coupling import loaded_cavity
+from tirecav_core.model import _structure, build_model
+from tirecav_core.parameters import ModelConfig, SEED_PRESET
+from tirecav_core.shell import shell_modes
+
+#: Fewer modes, same code path: keeps the real-tire builds within seconds.
+SMALL = {'model.structure_fmax_hz': 700.0, 'model.cavity_fmax_hz': 700.0,
+         'model.residual_axial_order': 300, 'model.max_circ_order': 30}
+REAL = ModelConfig.default().with_values(SMALL)
+
+
+@pytest.fixture(scope='module')
+def loaded():
+    """Return the loaded real tire (4000 N) and its static state."""
+    return _structure(REAL.tire, REAL.model, REAL.contact)
+
+
+def test_seed_preset_file_is_the_seed():
+    """config/seed_molisani_2004.yaml and ModelConfig.seed() are the same model."""
+    assert ModelConfig.seed() == SEED
+    assert SEED.tire.sidewall_model == 'none' and SEED.contact.mode == 'depth'
+    for name, value in SEED_PRESET.items():
+        assert SEED.values[name] == value, name
+    assert SEED_PRESET_PATH.endswith('seed_molisani_2004.yaml')
+
+
+def test_gas_state_from_inflation_and_temperature():
+    """c and rho follow the ideal gas at 2.2 bar gauge; an explicit value overrides."""
+    c, rho = gas_properties(20.0, 2.2e5)
+    assert REAL.cavity.speed_of_sound == pytest.approx(c, rel=1e-12)
+    assert REAL.cavity.density == pytest.approx(rho, rel=1e-12)
+    assert 3.7 < rho < 3.9                       # issue 14: about 3.8 kg/m^3
+    assert REAL.with_values({'cavity.density': 1.21}).cavity.density == 1.21
+    # the liner is the band's inner surface, a - h / 2
+    assert REAL.cavity.outer_radius == pytest.approx(
+        REAL.tire.outer_radius - 0.5 * REAL.tire.thickness, rel=1e-15)
+
+
+def test_static_equilibrium_of_the_loaded_tire(loaded):
+    """The patch resultant equals the load and the hub preload to 0.1 %."""
+    structure, c = loaded
+    W = REAL.contact.static_load
+    # 0.1 % (issue 14); Brent's root to 1e-10 rad gives the load to ~1e-9
+    assert c.contact_force[2] == pytest.approx(W, rel=1e-3)
+    # the hub wrench is the band's momentum balance: equal to round-off in statics
+    assert c.preload[2] == pytest.approx(c.contact_force[2], rel=1e-3)
+    assert abs(c.preload[0]) < 1e-9 * W
+
+
+def test_contact_pressure_is_compressive_everywhere(loaded):
+    """Unilateral: pressure >= 0 on the whole patch, zero at its corners."""
+    _, c = loaded
+    p = c.pressure_on_grid()
+    # round-off of the zero-corner condition, relative to the mean pressure
+    assert p.min() >= -1e-9 * c.mean_pressure
+    assert abs(p[0, 0]) < 1e-9 * c.mean_pressure
+
+
+def test_stiffness_rises_with_pressure():
+    """Vertical stiffness grows with inflation (Rhyne 2005: k(2.6)/k(1.8) in 1.1-1.7)."""
+    ks = []
+    for p in (1.8e5, 2.6e5):
+        cfg = REAL.with_values({'tire.inflation_pressure': p})
+        _, c = _structure(cfg.tire, cfg.model, cfg.contact)
+        ks.append(vertical_stiffness(cfg.tire, cfg.model, c.patch.half_angle))
+    assert 1.1 < ks[1] / ks[0] < 1.7
+
+
+def test_stiffness_converges_as_every_set_grows_by_half(loaded):
+    """Modes and contact points grown by half move the tangent stiffness by < 2 %."""
+    _, c = loaded
+    k0 = vertical_stiffness(REAL.tire, REAL.model, c.patch.half_angle)
+    big = REAL.with_values({'model.structure_fmax_hz': 1050.0, 'model.max_circ_order': 45,
+                            'model.contact_points': 36})
+    _, c1 = _structure(big.tire, big.model, big.contact)
+    k1 = vertical_stiffness(big.tire, big.model, c1.patch.half_angle)
+    # 2 %: the patch size is fixed by a corner condition on a truncated pressure basis
+    assert k1 == pytest.approx(k0, rel=0.02)
+
+
+def test_rigid_ring_modes_of_the_band():
+    """Wind-up (n = 0 torsion) and translation (n = 1) of the band on the rim below 100 Hz."""
+    modes = shell_modes(REAL.tire, REAL.model, fmax_hz=200.0)
+    ring = modes.subset(modes.m == 0)
+    windup = ring.freq_hz[(ring.n == 0) & (ring.family == 1)].min()
+    translation = ring.freq_hz[(ring.n == 1)].min()
+    assert 30.0 < windup < 50.0                  # issue 14: real tires near 35-45 Hz
+    assert windup < translation < 100.0
+
+
+def test_loaded_cavity_splits_fore_aft_below_vertical():
+    """The flattened liner lowers the sin (fore-aft) p = 1 mode, raises cos; grows with load."""
+    splits = []
+    for W in (2000.0, 4000.0, 6000.0):
+        cfg = REAL.with_values({'contact.static_load': W})
+        structure, c = _structure(cfg.tire, cfg.model, cfg.contact)
+        from tirecav_core.cavity import cavity_modes
+        cav = cavity_modes(cfg.tire, cfg.cavity, 400.0, 3)
+        cav = cav.select(np.flatnonzero(~cav.is_static))
+        rc2 = cfg.cavity.density * cfg.cavity.speed_of_sound ** 2
+        dM, dK = loaded_cavity(structure, cav, c.static_field, rc2, cfg.cavity.density)
+        Ma = cav.norm / rc2
+        i = np.flatnonzero((cav.p == 1) & (cav.q == 0) & (cav.l == 0))
+        f = np.sqrt((Ma * cav.omega ** 2 + np.diag(dK))[i] / (Ma + np.diag(dM))[i]) / (
+            2 * np.pi)
+        vert, fore = f[cav.orientation[i] == 0][0], f[cav.orientation[i] == 1][0]
+        splits.append(vert - fore)
+    assert splits[0] > 0
+    assert splits[0] < splits[1] < splits[2]
+
+
+@pytest.mark.parametrize('case', ['free'])
+def test_passivity_with_sidewalls(case):
+    """The hub's driving point with sidewalls absorbs power at every frequency."""
+    m = build_model(REAL, case)
+    s = m.system
+    f = np.linspace(5.0, 400.0, 80)
+    H = s.frf(f, inputs=['hub'], outputs=['fz'])[:, 0, 0]
+    # the tire's force on the hub per unit hub displacement: power into the tire
+    # Re(-i w H* ...) >= 0 means Im(H) <= 0 (a passive dynamic stiffness -H)
+    assert np.all(H.imag <= 1e-9 * np.abs(H).max())
