@@ -2,6 +2,7 @@
 
 import math
 
+from conftest import SEED
 import pytest
 
 from tirecav_core.errors import ParameterError
@@ -30,7 +31,6 @@ def test_seed_table_2_1_is_the_seed_preset():
     path = os.path.join(os.path.dirname(tirecav_core.__file__), 'data', 'seed_table_2_1.yaml')
     with open(path) as f:
         table = yaml.safe_load(f)
-    from conftest import SEED
     assert TireParameters(**table, sidewall_model='none') == SEED.tire
 
 

@@ -1,9 +1,9 @@
 """The real tire: sidewalls, inflation prestress, load-set contact, gas state, split (issue 14)."""
 
+from conftest import SEED, SEED_PRESET_PATH
 import numpy as np
 import pytest
 
-from conftest import SEED, SEED_PRESET_PATH
 from tirecav_core.cavity import gas_properties
 from tirecav_core.contact import vertical_stiffness
 from tirecav_core.coupling import loaded_cavity
@@ -24,7 +24,7 @@ def loaded():
 
 
 def test_seed_preset_file_is_the_seed():
-    """config/seed_molisani_2004.yaml and ModelConfig.seed() are the same model."""
+    """The seed preset file and ModelConfig.seed() are the same model."""
     assert ModelConfig.seed() == SEED
     assert SEED.tire.sidewall_model == 'none' and SEED.contact.mode == 'depth'
     for name, value in SEED_PRESET.items():
@@ -33,7 +33,7 @@ def test_seed_preset_file_is_the_seed():
 
 
 def test_gas_state_from_inflation_and_temperature():
-    """c and rho follow the ideal gas at 2.2 bar gauge; an explicit value overrides."""
+    """The speed of sound and density follow the ideal gas at 2.2 bar; explicit values win."""
     c, rho = gas_properties(20.0, 2.2e5)
     assert REAL.cavity.speed_of_sound == pytest.approx(c, rel=1e-12)
     assert REAL.cavity.density == pytest.approx(rho, rel=1e-12)

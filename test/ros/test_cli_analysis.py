@@ -1,6 +1,7 @@
 """The analysis command line: modes, frf, static (subprocess, as a user runs it)."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -58,7 +59,9 @@ def test_frf_csv_and_plot(tmp_path):
 
 def test_static_json():
     """Static contact figures as JSON."""
-    data = json.loads(run('static', '--json').stdout)
+    seed = os.path.join(os.path.dirname(__file__), '..', '..', 'config',
+                        'seed_molisani_2004.yaml')
+    data = json.loads(run('static', '--config', seed, '--json').stdout)
     assert data['patch_half_angle_deg'] == pytest.approx(14.4068, abs=1e-3)
     assert data['wheel_load_n'] == pytest.approx(data['contact_force_n'], rel=0.005)
 
