@@ -1,5 +1,6 @@
 """Donnell-Mushtari shell modes: seed Table 2.2, orthogonality, closed forms."""
 
+from conftest import SEED
 import numpy as np
 import pytest
 
@@ -8,7 +9,7 @@ from tirecav_core.parameters import ModelParameters, TireParameters
 from tirecav_core.seed import match_table_2_2
 from tirecav_core.shell import dm_matrix, dm_modes, omega_scale, shell_modes
 
-TIRE = TireParameters()
+TIRE = SEED.tire
 
 
 def test_table_2_2_mode_by_mode():

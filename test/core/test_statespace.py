@@ -1,5 +1,6 @@
 """Tests of tirecav_core.statespace: modal form, B_acc elimination, discretization."""
 
+from conftest import SEED
 import numpy as np
 import pytest
 from scipy import signal
@@ -7,7 +8,6 @@ from scipy import signal
 from tirecav_core.assembly import Builder
 from tirecav_core.errors import InputError, TirecavError
 from tirecav_core.model import build_model
-from tirecav_core.parameters import ModelConfig
 from tirecav_core.simulation import HOLD
 from tirecav_core.statespace import (BAND_RTOL, continuous, CUBIC_LEBESGUE_MAX, lagrange_nodes,
                                      lebesgue_constant, ModalStateSpace)
@@ -77,14 +77,14 @@ def db_deg(H, H_ref, floor=1e-6):
 @pytest.fixture(scope='module')
 def default_model():
     """Return the default deformed tire (cavity on, controls off)."""
-    return build_model(ModelConfig.default())
+    return build_model(SEED)
 
 
 @pytest.fixture(scope='module')
 def controlled_model():
     """Return the default deformed tire with both controls on."""
-    cfg = ModelConfig.default().replace(controls__secondary_cavities__enabled=True,
-                                        controls__acoustic_damping__enabled=True)
+    cfg = SEED.replace(controls__secondary_cavities__enabled=True,
+                       controls__acoustic_damping__enabled=True)
     return build_model(cfg)
 
 

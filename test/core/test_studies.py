@@ -4,19 +4,19 @@ import csv
 import json
 import math
 
+from conftest import SEED, SEED_PRESET_PATH
 import numpy as np
 import pytest
 
 from tirecav_cli import run_tirecav
 from tirecav_core.cavity import cavity_modes, speed_of_sound_for_frequency
 from tirecav_core.errors import ParameterError
-from tirecav_core.parameters import ModelConfig
 from tirecav_core.secondary import FLANGED_END_CORRECTION
 from tirecav_core.studies import (cavity_frequency, cavity_peak, local_maxima,
                                   quarter_wave_length, run_study, split_frequencies,
                                   STRUCTURAL_FMAX_HZ)
 
-BASE = ModelConfig.default()
+BASE = SEED
 #: Seed Chapter 4: the cavity resonance 232.6 Hz and its quarter-wave length 0.368 m.
 SEED_F010_HZ = 232.6
 SEED_LENGTH_M = 0.368
@@ -269,7 +269,7 @@ def test_uncoupled_viscous_form_of_the_acoustic_loss_lowers_the_cavity_peak():
 
 
 def _tirecav(*args):
-    return run_tirecav('study', *args)
+    return run_tirecav('study', *args[:1], '--config', SEED_PRESET_PATH, *args[1:])
 
 
 def test_cli_study_writes_png_csv_json(tmp_path):
