@@ -321,4 +321,30 @@ def loaded_cavity(structure: Structure, cav: CavityModes, field: NDArray, rc2: f
     dM = RR * pair(X, T, X, T) / rc2
     grad = pair(dX, T, dX, T) + pair(X, dT, X, dT) / a ** 2
     dK = RR * grad / density
-    return 0.5 * (dM + dM.T), 0.5 * (dK + dK.T)
+    return _even(0.5 * (dM + dM.T), cav), _even(0.5 * (dK + dK.T), cav)
+
+
+#: Largest cos-sin entry of a loaded-cavity matrix, relative to the geometric mean of its
+#: diagonal, that is taken for quadrature round-off (measured ~1e-17 on the default tire).
+EVEN_RTOL = 1e-12
+
+
+def _even(D: NDArray, cav: CavityModes) -> NDArray:
+    """
+    Return ``D`` with its cos-sin entries zero when they are round-off.
+
+    The static liner displacement of a tire on a flat road is even about the patch
+    centre, so ``int psi_k psi_l w_s dS`` vanishes between a cos-type and a sin-type
+    mode; the quadrature leaves ~1e-17 of the diagonal there, which would couple the
+    symmetric and the antisymmetric families and keep the whole antisymmetric family
+    (that no road input drives) out of :meth:`AssembledSystem.pruned`: twice the states
+    and about eight times the cost of each eigen-decomposition. Entries that are not
+    round-off (an asymmetric liner) are kept.
+    """
+    cross = cav.orientation[:, None] != cav.orientation[None, :]
+    diag = np.sqrt(np.abs(np.diag(D)))
+    scale = np.outer(diag, diag)
+    if np.all(np.abs(D[cross]) <= EVEN_RTOL * np.max(scale)):
+        D = D.copy()
+        D[cross] = 0.0
+    return D
