@@ -94,6 +94,9 @@ def client_main(namespace: str, rate_hz: float, duration_s: float, out: str,
     period_ns = round(1e9 / rate_hz)
     t0 = time.monotonic()
     for i in range(n):
+        if time.monotonic() - t0 > 3.0 * duration_s + 10.0:
+            n = i                   # the middleware held the publisher back: stop, report
+            break
         wait = t0 + i / rate_hz - time.monotonic()
         if wait > 0.0005:
             time.sleep(wait)
@@ -178,7 +181,7 @@ def memory_mb(pid: int) -> dict:
 
 
 def phase(kind: str, n_nodes: int, rate_hz: float, duration_s: float, tubes: bool,
-          env: dict, work: str) -> dict:
+          env: dict, work: str, wait_ready: bool = False) -> dict:
     """Run the relays or the nodes of one configuration with their clients."""
     from tirecav_ros.demo import stop_process
     wheels = WHEELS[:n_nodes]
@@ -197,10 +200,10 @@ def phase(kind: str, n_nodes: int, rate_hz: float, duration_s: float, tubes: boo
                 argv += ['-p', 'controls.secondary_cavities.enabled:=true']
         procs[w] = subprocess.Popen(argv, env=env, cwd=REPO, stdout=subprocess.DEVNULL,
                                     stderr=subprocess.DEVNULL)
-    outs = {w: os.path.join(work, f'{kind}-{w}.json') for w in wheels}
+    outs = {w: os.path.join(work, f'{kind}-{n_nodes}-{rate_hz:g}-{w}.json') for w in wheels}
     clients = [subprocess.Popen([sys.executable, os.path.abspath(__file__), '--client',
                                  f'/{w}', str(rate_hz), str(duration_s), outs[w],
-                                 'ready' if kind == 'node' else 'stream'],
+                                 'ready' if kind == 'node' and wait_ready else 'stream'],
                                 env=env, cwd=REPO) for w in wheels]
     # CPU over the stream: from the match of every client to the end of sending
     while not all(os.path.exists(o + '.matched') for o in outs.values()):
@@ -237,6 +240,9 @@ def main() -> int:
     parser.add_argument('--duration', type=float, default=20.0, help='stream length [s]')
     parser.add_argument('--tubes', action='store_true',
                         help='the secondary cavities on in the configuration')
+    parser.add_argument('--wait-ready', action='store_true',
+                        help='after each node stream, wait (up to 600 s) until every control '
+                             'variant is built; report the time and the memory then')
     parser.add_argument('--json', help='also write the figures to this file')
     if '--relay' in sys.argv:
         return relay_main(sys.argv[sys.argv.index('--relay') + 1])
@@ -257,7 +263,8 @@ def main() -> int:
         for n_nodes in args.nodes:
             for rate in args.rates:
                 relay = phase('relay', n_nodes, rate, args.duration, args.tubes, env, work)
-                nodes = phase('node', n_nodes, rate, args.duration, args.tubes, env, work)
+                nodes = phase('node', n_nodes, rate, args.duration, args.tubes, env, work,
+                              args.wait_ready)
                 figures.append({'nodes': n_nodes, 'rate_hz': rate, 'relay': relay,
                                 'node': nodes})
                 nc = list(nodes['cpu_percent'].values())
@@ -271,10 +278,13 @@ def main() -> int:
                       f'{sum(nodes["builder_cpu_s"].values()):.1f} CPU s in all during the '
                       f'stream; answers missing {missing} (relay {rmissing})')
                 ready = {w: c['ready_s'] for w, c in nodes['clients'].items()}
-                print('    every variant ready after [s from start] ' + ', '.join(
-                    f'{w}: {"-" if s is None else f"{s:.1f}"}' for w, s in ready.items()))
-                for label, m_all in (('end of stream', mem),
-                                     ('all variants ready', nodes['memory_ready_mb'])):
+                if args.wait_ready:
+                    print('    every variant ready after [s from start] ' + ', '.join(
+                        f'{w}: {"-" if s is None else f"{s:.1f}"}' for w, s in ready.items()))
+                stages = [('end of stream', mem)]
+                if args.wait_ready:
+                    stages.append(('all variants ready', nodes['memory_ready_mb']))
+                for label, m_all in stages:
                     print(f'    memory [MB] at {label}: ' + ', '.join(
                         f'{w}: rss {m["rss"]:.0f} anon {m["anon"]:.0f} pss {m["pss"]:.0f}'
                         for w, m in m_all.items()))

@@ -152,6 +152,7 @@ class SpindleLoadsNode(Node):
         from tirecav_core.model import clear_build_caches
         clear_build_caches()
         gc.collect()
+        _return_freed_memory()
         self._preload = np.asarray(self._sim.preload, dtype=float)
         self._requested = dict(self._sim.controls)
         self._controls_pending = 0
@@ -493,6 +494,15 @@ class SpindleLoadsNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [self.diagnostic_status()]
         self._diag_pub.publish(msg)
+
+
+def _return_freed_memory() -> None:
+    """Hand the heap the start-up builds freed back to the system (glibc only)."""
+    try:
+        import ctypes
+        ctypes.CDLL('libc.so.6').malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def main(args: Optional[List[str]] = None) -> int:
