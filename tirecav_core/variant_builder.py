@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import deque
 import json
 import os
+import signal
 import sys
 import threading
 from typing import Deque
@@ -34,6 +35,9 @@ def main() -> int:
         os.nice(19)
     except OSError:
         pass
+    # Ctrl-C in a terminal reaches the whole process group: the node shuts down and
+    # closes our standard input, which ends this process; no traceback of our own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     stdin, stdout = sys.stdin, sys.stdout
     first = stdin.readline()
     if not first:
