@@ -45,7 +45,7 @@ CONFIG = os.path.join(REPO, 'config', 'tire_195_65R15.yaml')
 TARGETS = {'added_p50_ms': 0.3, 'cpu_percent': 30.0, 'drops': 0, 'startup_s': 5.0}
 
 
-def relay_main() -> int:
+def relay_main(namespace: str = 'relay') -> int:
     """Run the pass-through relay node (``road_height`` -> ``spindle_wrench``)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -54,7 +54,7 @@ def relay_main() -> int:
     from tirecav_ros import conversions
     from tirecav_ros.spindle_loads_node import stream_qos
     rclpy.init()
-    node = rclpy.create_node('relay', namespace='relay')
+    node = rclpy.create_node('relay', namespace=namespace)
     zero = np.zeros(6)
     pub = node.create_publisher(WrenchStamped, 'spindle_wrench', stream_qos(1000))
 

@@ -1,6 +1,7 @@
 """
-Benchmark of the variant store: the rotating-tube grid built by the builder process, then
-loaded by a second process as a node started again on the same tire loads it.
+Benchmark of the variant store: the tube grid built by the builder process, then loaded.
+
+A second factory loads it as a node started again on the same tire does.
 
 ``.venv/bin/python bench/bench_store.py [--step 15] [--config FILE]``
 

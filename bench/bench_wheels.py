@@ -10,8 +10,8 @@ one client process per wheel (``--client``: it waits for the match of its wheel'
 samples at the rate, never waiting for answers, and counts the answers on a raw
 subscription):
 
-1. the pass-through relay (``--relay``, a bare rclpy node answering each sample with a
-   zero wrench of the same stamp, same QoS), one per wheel: the baseline of what any
+1. the pass-through relay of ``bench_node.py`` (a bare rclpy node answering each sample
+   with a zero wrench of the same stamp, same QoS), one per wheel: the baseline of what any
    rclpy node costs;
 2. the nodes (``spindle_loads_node`` with config/tire_195_65R15.yaml, namespaces
    /fl /fr /rl /rr, the left and right sides), all started together on an empty
@@ -120,32 +120,6 @@ def client_main(namespace: str, rate_hz: float, duration_s: float, out: str,
     return 0
 
 
-def relay_main(namespace: str) -> int:
-    """Answer each road sample of ``namespace`` with a zero wrench of the same stamp."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    from geometry_msgs.msg import PointStamped, WrenchStamped
-    from tirecav_ros import conversions
-    from tirecav_ros.qos import stream_qos
-    rclpy.init()
-    node = rclpy.create_node('relay', namespace=namespace)
-    pub = node.create_publisher(WrenchStamped, 'spindle_wrench', stream_qos(1000))
-    zero = [0.0] * 6
-
-    def answer(msg: PointStamped) -> None:
-        pub.publish(conversions.wrench_to_msg(zero, msg.header.stamp, 'relay'))
-    node.create_subscription(PointStamped, 'road_height', answer, stream_qos(1000))
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
 def cpu_seconds(pid: int) -> float:
     """Return user + system CPU time of process ``pid`` [s] (Linux /proc)."""
     try:
@@ -245,6 +219,8 @@ def main() -> int:
                              'variant is built; report the time and the memory then')
     parser.add_argument('--json', help='also write the figures to this file')
     if '--relay' in sys.argv:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from bench_node import relay_main       # the same relay as bench_node.py's
         return relay_main(sys.argv[sys.argv.index('--relay') + 1])
     if '--client' in sys.argv:
         i = sys.argv.index('--client')

@@ -360,13 +360,8 @@ def parse_override(text: str) -> tuple:
     return name, value
 
 
-def load_parameters_file(path: str, node_name: str = NODE_NAME) -> dict:
-    """
-    Read a ROS 2 parameters file and return the flat parameters of ``node_name``.
-
-    The node's section may be named after the node (with or without a leading slash or
-    namespace) or ``/**``; sections for other nodes are ignored.
-    """
+def read_parameters_tree(path: str) -> Mapping:
+    """Return the YAML tree of a ROS 2 parameters file (node sections at the top)."""
     import yaml
     try:
         with open(path, encoding='utf-8') as f:
@@ -377,6 +372,17 @@ def load_parameters_file(path: str, node_name: str = NODE_NAME) -> dict:
         raise ParameterError('--config', f'{path} is not valid YAML: {exc}') from None
     if not isinstance(tree, Mapping):
         raise ParameterError('--config', f'{path}: expected a mapping of node names')
+    return tree
+
+
+def load_parameters_file(path: str, node_name: str = NODE_NAME) -> dict:
+    """
+    Read a ROS 2 parameters file and return the flat parameters of ``node_name``.
+
+    The node's section may be named after the node (with or without a leading slash or
+    namespace) or ``/**``; sections for other nodes are ignored.
+    """
+    tree = read_parameters_tree(path)
     flat: dict = {}
     matched = False
     for key, section in tree.items():

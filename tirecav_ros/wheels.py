@@ -22,6 +22,7 @@ import re
 from typing import Any, Dict, List, Mapping, Tuple
 
 from tirecav_core.errors import ParameterError
+from tirecav_core.parameters import read_parameters_tree
 
 #: The wheels of the launch file and of ``tirecav replay --wheels``, in this order.
 WHEELS = ('fl', 'fr', 'rl', 'rr')
@@ -116,16 +117,7 @@ def node_parameters(path: str, node_fqn: str) -> Dict[str, Any]:
         (the node would start on defaults without a word: refused here).
 
     """
-    import yaml
-    try:
-        with open(path, encoding='utf-8') as f:
-            tree = yaml.safe_load(f)
-    except OSError as exc:
-        raise ParameterError('--config', f'cannot read {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ParameterError('--config', f'{path} is not valid YAML: {exc}') from None
-    if not isinstance(tree, Mapping):
-        raise ParameterError('--config', f'{path}: expected a mapping of node names')
+    tree = read_parameters_tree(path)
     sections = _sections(tree)
     if not sections:
         raise ParameterError('--config', f'{path}: no section with ros__parameters')
