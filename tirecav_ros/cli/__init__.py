@@ -19,11 +19,21 @@ from tirecav_core.errors import TirecavError
 EXIT_USAGE = 2
 
 
+def version() -> str:
+    """Return the installed version of the tirecav_ros package (package.xml's)."""
+    from importlib.metadata import PackageNotFoundError, version as dist_version
+    try:
+        return dist_version('tirecav_ros')
+    except PackageNotFoundError:
+        return 'unknown (not installed)'
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Assemble the parser from the ``cmd_*`` modules of this package."""
     parser = argparse.ArgumentParser(
         prog='tirecav',
         description='Coupled tire / air-cavity model: spindle loads from road excitation.')
+    parser.add_argument('--version', action='version', version=f'%(prog)s {version()}')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     sub.required = True
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):

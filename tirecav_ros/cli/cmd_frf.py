@@ -1,4 +1,14 @@
-"""``tirecav frf``: spindle wrench frequency responses of the free or deformed tire."""
+"""
+``tirecav frf``: spindle wrench frequency responses of the free or deformed tire.
+
+Frequencies: the grid ``--fmin``, ``--fmin + --df``, ... up to ``--fmax`` (one frequency
+when ``--fmin`` equals ``--fmax``), or the list ``--freqs 150,220.5,238``. Outputs: a
+one-line summary, ``--json``, ``--csv FILE``, ``--plot FILE`` and the exchange files
+``--uff FILE`` (UFF dataset 58) and ``--mat FILE`` (MATLAB), see
+:mod:`tirecav_ros.cli.frf_files`. ``--input`` takes one input or a comma-separated list
+(``all``: every input of the case); with several, the JSON nests them under ``inputs``
+and the CSV names its columns ``<output>_<input>_re`` / ``_im``.
+"""
 
 import argparse
 
@@ -7,10 +17,14 @@ import numpy as np
 from tirecav_core.assembly import WRENCH
 from tirecav_core.errors import ParameterError
 from tirecav_core.model import build_model
+from tirecav_ros.cli import frf_files
 from tirecav_ros.cli.common import (add_config_args, complex_pairs, frequency_grid,
-                                    load_config, pyplot, write_csv, write_json)
+                                    frequency_list, load_config, pyplot, write_csv,
+                                    write_json)
 
-UNITS = {'force': 'N', 'road': 'm', 'hub': 'm'}
+UNITS = frf_files.INPUT_UNITS
+#: The default frequency grid [Hz].
+GRID = {'fmin': 1.0, 'fmax': 400.0, 'df': 0.5}
 
 
 def register(subparsers) -> None:
@@ -18,30 +32,51 @@ def register(subparsers) -> None:
     p = subparsers.add_parser('frf', help='spindle wrench per unit input')
     add_config_args(p)
     p.add_argument('--case', choices=('free', 'deformed'), default='free')
-    p.add_argument('--input', choices=('force', 'road', 'hub'), default=None,
-                   help='input (default: force for free, road for deformed)')
+    p.add_argument('--input', default=None, metavar='NAME[,NAME]',
+                   help='input: force, road, hub, a comma-separated list or all '
+                   '(default: force for free, road for deformed)')
     p.add_argument('--no-cavity', action='store_true', help='in vacuo tire')
-    p.add_argument('--fmin', type=float, default=1.0, metavar='HZ')
-    p.add_argument('--fmax', type=float, default=400.0, metavar='HZ')
-    p.add_argument('--df', type=float, default=0.5, metavar='HZ')
+    p.add_argument('--fmin', type=float, default=None, metavar='HZ',
+                   help=f'lowest frequency (default {GRID["fmin"]:g})')
+    p.add_argument('--fmax', type=float, default=None, metavar='HZ',
+                   help=f'highest frequency (default {GRID["fmax"]:g}; equal to --fmin '
+                   'for one frequency)')
+    p.add_argument('--df', type=float, default=None, metavar='HZ',
+                   help=f'frequency step (default {GRID["df"]:g})')
+    p.add_argument('--freqs', metavar='LIST', default=None,
+                   help='comma-separated frequencies [Hz] instead of the grid')
     out = p.add_mutually_exclusive_group()
     out.add_argument('--json', action='store_true', help='print JSON')
     out.add_argument('--csv', metavar='FILE', help='write magnitude/phase/re/im columns')
     p.add_argument('--plot', metavar='FILE', help='PNG of |F| and |M|')
+    p.add_argument('--uff', metavar='FILE', help='write UFF dataset 58 records')
+    p.add_argument('--mat', metavar='FILE', help='write a MATLAB (.mat) file')
     p.set_defaults(func=run)
 
 
 def compute(config, case: str, input_name, no_cavity: bool, freq_hz: np.ndarray):
-    """Return (input name, FRF array (n_f, 6)) for the configuration."""
+    """Return (input name, FRF array (n_f, 6)) for the configuration (one input)."""
+    names, H = compute_inputs(config, case, input_name, no_cavity, freq_hz)
+    if len(names) != 1:
+        raise ParameterError('--input', f'expected one input, got {",".join(names)}')
+    return names[0], H[:, :, 0]
+
+
+def compute_inputs(config, case: str, input_text, no_cavity: bool, freq_hz: np.ndarray):
+    """Return (input names, FRF array (n_f, 6, n_in)) for the configuration."""
     if no_cavity:
         config = config.replace(cavity__enabled=False)
-    input_name = input_name or ('force' if case == 'free' else 'road')
     model = build_model(config, case)
-    if input_name not in model.system.input_names:
-        raise ParameterError('--input', f'expected one of {list(model.system.input_names)} '
-                             f'for --case {case}, got {input_name!r}')
-    H = model.system.frf(freq_hz, inputs=[input_name])[:, :, 0]
-    return input_name, H
+    have = list(model.system.input_names)
+    text = input_text or ('force' if case == 'free' else 'road')
+    names = have if text == 'all' else [t.strip() for t in text.split(',')]
+    for name in names:
+        if name not in have:
+            raise ParameterError('--input', f'expected one of {have} or all for --case '
+                                 f'{case}, got {name!r}')
+    if len(set(names)) != len(names):
+        raise ParameterError('--input', f'an input is given twice in {text!r}')
+    return names, model.system.frf(freq_hz, inputs=names)
 
 
 def plot(path: str, freq_hz, H, title: str) -> None:
@@ -64,32 +99,67 @@ def plot(path: str, freq_hz, H, title: str) -> None:
     plt.close(fig)
 
 
+def frequencies(args: argparse.Namespace) -> np.ndarray:
+    """Return the frequencies asked for: ``--freqs`` or the ``--fmin/--fmax/--df`` grid."""
+    grid = {k: getattr(args, k) for k in GRID}
+    if args.freqs is not None:
+        given = [k for k, v in grid.items() if v is not None]
+        if given:
+            raise ParameterError('--freqs', f'give either a list or the grid, not both '
+                                 f'(--{given[0]} also given)')
+        return frequency_list(args.freqs)
+    grid = {k: GRID[k] if v is None else v for k, v in grid.items()}
+    return frequency_grid(grid['fmin'], grid['fmax'], grid['df'])
+
+
+def _json(freq, names, H, args) -> dict:
+    def one(k):
+        unit = UNITS[names[k]]
+        part = {'input': names[k], 'units': {'force': f'N/{unit}', 'moment': f'N m/{unit}'}}
+        part.update({name: complex_pairs(H[:, i, k]) for i, name in enumerate(WRENCH)})
+        return part
+    data = {'freq_hz': freq.tolist(), 'case': args.case, 'cavity': not args.no_cavity}
+    if len(names) == 1:
+        data.update(one(0))
+    else:
+        data['inputs'] = {names[k]: one(k) for k in range(len(names))}
+    return data
+
+
 def run(args: argparse.Namespace) -> int:
     """Compute and write the FRF."""
     config = load_config(args)
-    freq = frequency_grid(args.fmin, args.fmax, args.df)
-    input_name, H = compute(config, args.case, args.input, args.no_cavity, freq)
-    unit = UNITS[input_name]
+    freq = frequencies(args)
+    names, H = compute_inputs(config, args.case, args.input, args.no_cavity, freq)
+    cavity = not args.no_cavity
     if args.json:
-        data = {'freq_hz': freq.tolist(), 'case': args.case, 'input': input_name,
-                'units': {'force': f'N/{unit}', 'moment': f'N m/{unit}'},
-                'cavity': not args.no_cavity}
-        data.update({name: complex_pairs(H[:, i]) for i, name in enumerate(WRENCH)})
-        write_json(data)
+        write_json(_json(freq, names, H, args))
     elif args.csv:
         cols = {'freq_hz': freq}
-        for i, name in enumerate(WRENCH):
-            cols[f'{name}_re'] = H[:, i].real
-            cols[f'{name}_im'] = H[:, i].imag
+        for k, input_name in enumerate(names):
+            tag = '' if len(names) == 1 else f'_{input_name}'
+            for i, name in enumerate(WRENCH):
+                cols[f'{name}{tag}_re'] = H[:, i, k].real
+                cols[f'{name}{tag}_im'] = H[:, i, k].imag
         write_csv(args.csv, cols)
         print(f'wrote {args.csv}')
+    if args.uff:
+        count = frf_files.write_uff(args.uff, freq, H, names, args.case, cavity)
+        print(f'wrote {args.uff} ({count} UFF dataset 58 records)')
+    if args.mat:
+        frf_files.write_mat(args.mat, freq, H, names, args.case, cavity)
+        print(f'wrote {args.mat}')
     if args.plot:
-        cav = 'in vacuo' if args.no_cavity else 'coupled'
-        plot(args.plot, freq, H, f'{args.case} tire, {cav}: spindle wrench per {unit} of '
-             f'{input_name}')
+        cav = 'coupled' if cavity else 'in vacuo'
+        unit = UNITS[names[0]]
+        plot(args.plot, freq, H[:, :, 0], f'{args.case} tire, {cav}: spindle wrench per '
+             f'{unit} of {names[0]}')
         print(f'wrote {args.plot}')
-    if not (args.json or args.csv or args.plot):
-        i = int(np.argmax(np.abs(H[:, 2]) + np.abs(H[:, 0])))
-        print(f'{args.case} tire, input {input_name}: peak |F| '
-              f'{np.hypot(abs(H[i, 0]), abs(H[i, 2])):.4g} N/{unit} at {freq[i]:.1f} Hz')
+    if not (args.json or args.csv or args.plot or args.uff or args.mat):
+        for k, input_name in enumerate(names):
+            unit = UNITS[input_name]
+            h = H[:, :, k]
+            i = int(np.argmax(np.abs(h[:, 2]) + np.abs(h[:, 0])))
+            print(f'{args.case} tire, input {input_name}: peak |F| '
+                  f'{np.hypot(abs(h[i, 0]), abs(h[i, 2])):.4g} N/{unit} at {freq[i]:.1f} Hz')
     return 0

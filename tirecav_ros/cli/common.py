@@ -26,17 +26,45 @@ def load_config(args: argparse.Namespace) -> ModelConfig:
 
 
 def frequency_grid(fmin: float, fmax: float, df: float, minimum: int = 1) -> np.ndarray:
-    """Return the frequency grid fmin, fmin + df, ... <= fmax [Hz], validated."""
+    """
+    Return the frequency grid fmin, fmin + df, ... <= fmax [Hz], validated.
+
+    ``fmin == fmax`` gives that single frequency.
+    """
     for name, value in (('--fmin', fmin), ('--fmax', fmax), ('--df', df)):
         if not np.isfinite(value) or value <= 0:
             raise ParameterError(name, f'expected a positive frequency [Hz], got {value}')
-    if fmax <= fmin:
-        raise ParameterError('--fmax', f'must exceed --fmin ({fmin}), got {fmax}')
+    if fmax < fmin:
+        raise ParameterError('--fmax', f'must not be below --fmin ({fmin}), got {fmax}')
     n = int(np.floor((fmax - fmin) / df + 1e-9)) + 1
     if n < minimum or n > 200000:
         raise ParameterError('--df', f'{n} frequencies requested; expected {minimum} to '
                              '200000')
     return fmin + df * np.arange(n)
+
+
+def frequency_list(text: str, name: str = '--freqs') -> np.ndarray:
+    """
+    Return the frequencies of a comma-separated list such as ``150,220.5,238`` [Hz].
+
+    Every entry must be a positive finite number; duplicates are refused, the order given
+    is kept (the outputs list the frequencies in that order).
+    """
+    items = [t.strip() for t in text.split(',')]
+    if not items or any(not t for t in items):
+        raise ParameterError(name, f'expected comma-separated frequencies [Hz], got {text!r}')
+    try:
+        freq = np.array([float(t) for t in items])
+    except ValueError:
+        raise ParameterError(name, f'expected numbers [Hz], got {text!r}') from None
+    bad = freq[~(np.isfinite(freq) & (freq > 0))]
+    if bad.size:
+        raise ParameterError(name, f'expected positive frequencies [Hz], got {bad[0]:g}')
+    if np.unique(freq).size != freq.size:
+        raise ParameterError(name, f'a frequency is given twice in {text!r}')
+    if freq.size > 200000:
+        raise ParameterError(name, f'{freq.size} frequencies; expected at most 200000')
+    return freq
 
 
 def ensure_parent(path: str) -> None:
