@@ -18,11 +18,13 @@ setup(
         (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
     ],
     package_data={'tirecav_core': ['data/*.yaml', 'data/*.csv']},
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'tqdm'],
     # rosbags: the bag writer subclasses its MCAP storage (internals of 0.11).
     # test: what `colcon test` needs to find and run the pytest suite (colcon-core looks
     # for pytest here; tests_require is not used: colcon-core caps setuptools below 80).
-    extras_require={'plot': ['matplotlib'], 'bags': ['rosbags>=0.11.9,<0.12'],
+    # mcap: the stream reader of bags cut short; pyuff: UFF dataset 58 files.
+    extras_require={'plot': ['matplotlib'], 'uff': ['pyuff'],
+                    'bags': ['rosbags>=0.11.9,<0.12', 'mcap==1.6.0'],
                     'test': ['pytest', 'mcap==1.6.0', 'mcap-ros2-support==0.6.0']},
     zip_safe=True,
     maintainer='tirecav maintainers',
