@@ -13,25 +13,37 @@ the file has none (a writer may leave them out: they are optional in MCAP), by s
 the records of the decompressed chunk. Files without a chunk index, with chunks that
 overlap in time, sqlite3 bags and per-message-compressed bags go through rosbags' own
 reader, one message at a time.
+
+A bag cut short (an MCAP file without its footer and summary, as a recorder that was
+killed or lost power leaves it) cannot be opened through its summary. :class:`BagReader`
+then reads its MCAP file(s) as a stream (:class:`mcap.stream_reader.StreamReader`, chunk
+CRCs checked) up to the last complete chunk, and warns (:class:`TirecavWarning`) how many
+messages and bytes were recovered. The messages of a chunk that was cut are lost with it
+(its CRC cannot be checked and, compressed, it cannot be decoded): a file cut inside its
+first chunk has no complete message and is an :class:`InputError`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import glob
 import os
 import struct
 from types import MappingProxyType
 from typing import Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
+import warnings
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tirecav_core.errors import InputError
+from tirecav_core.errors import InputError, TirecavWarning
 from tirecav_ros.mcap_writer import MESSAGE_HEADER_SIZE, MESSAGE_RECORD, spacing, take_rows
 from tirecav_ros.names import bag_name
 
 _READ_ERRORS = (OSError, EOFError, ValueError, KeyError, IndexError, TypeError,
                 AttributeError, struct.error, AssertionError, UnicodeDecodeError)
+#: The magic bytes an MCAP file starts with (MCAP specification, version 0).
+MCAP_MAGIC = b'\x89MCAP0\r\n'
 _OP_MESSAGE = 0x05
 _OP_MESSAGE_INDEX = 0x07
 
@@ -130,11 +142,9 @@ class BagReader:
             self._reader = Reader(self.path)
             self._reader.open()
         except (ReaderError, FileNotFoundError) as exc:
-            self._reader = None
-            raise InputError(f'{self.path}: not a readable rosbag2 bag: {exc}') from None
+            self._reader = _recover(self.path, f'not a readable rosbag2 bag: {exc}')
         except _READ_ERRORS as exc:
-            self._reader = None
-            raise InputError(f'{self.path}: corrupt or truncated bag: {exc}') from None
+            self._reader = _recover(self.path, f'corrupt or truncated bag: {exc}')
         return self
 
     def __exit__(self, *exc) -> None:
@@ -321,6 +331,166 @@ class BagReader:
                 count = 0
         if pending:
             yield flush()
+
+
+@dataclass(frozen=True)
+class RecoveredConnection:
+    """A channel of a bag read as a stream (the fields of rosbags' Connection used here)."""
+
+    id: int          # noqa: A003 - the name rosbags' Connection gives it
+    topic: str
+    msgtype: str
+    msgcount: int
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """
+    What was read of the MCAP files of a bag cut short.
+
+    Attributes
+    ----------
+    messages : int
+        Complete messages recovered.
+    bytes_read, bytes_total : int
+        Bytes up to the end of the last complete chunk, and the files' sizes [bytes].
+    last_log_ns : int
+        Log time of the last message recovered [ns].
+    complete : bool
+        Whether every file was read to its footer (nothing was cut).
+
+    """
+
+    messages: int
+    bytes_read: int
+    bytes_total: int
+    last_log_ns: int
+    complete: bool
+
+
+class StreamedBag:
+    """
+    The complete messages of a bag's MCAP files read as a stream, behind rosbags' API.
+
+    Offers what :class:`BagReader` uses of a rosbags ``Reader``: ``connections``,
+    ``messages(connections=...)`` in bag order (log time, then file order) and ``close``;
+    ``storage`` is None, so the generic block path reads it.
+    """
+
+    storage = None
+
+    def __init__(self, files: Sequence[str]) -> None:
+        from mcap.exceptions import McapError
+        from mcap.records import Channel, Footer, Message, Schema
+        from mcap.stream_reader import StreamReader
+        schemas: Dict[Tuple[int, int], str] = {}
+        channels: Dict[Tuple[int, int], Tuple[str, str]] = {}
+        self._messages: List[Tuple[int, int, int, int, bytes]] = []
+        read = total = 0
+        complete = True
+        for k, path in enumerate(files):
+            size = os.path.getsize(path)
+            total += size
+            done, footer = 0, False
+            with open(path, 'rb') as f:
+                reader = StreamReader(f, validate_crcs=True)
+                try:
+                    for rec in reader.records:
+                        if isinstance(rec, Schema):
+                            schemas[(k, rec.id)] = rec.name
+                        elif isinstance(rec, Channel):
+                            channels[(k, rec.id)] = (rec.topic, rec.schema_id)
+                        elif isinstance(rec, Message):
+                            self._messages.append((rec.log_time, len(self._messages), k,
+                                                   rec.channel_id, rec.data))
+                        elif isinstance(rec, Footer):
+                            footer = True
+                        done = f.tell()
+                except _READ_ERRORS + (McapError,):   # the end of what was written
+                    pass
+            complete = complete and footer
+            read += done if not footer else size
+        self._messages.sort(key=lambda m: (m[0], m[1]))
+        ids: Dict[Tuple[int, int], int] = {}
+        counts: Dict[int, int] = {}
+        for _, _, k, cid, _ in self._messages:
+            key = ids.setdefault((k, cid), len(ids))
+            counts[key] = counts.get(key, 0) + 1
+        self.connections = []
+        for (k, cid), key in ids.items():
+            topic, schema_id = channels.get((k, cid), (None, None))
+            if topic is None or (k, schema_id) not in schemas:
+                raise InputError(f'{files[k]}: message of channel {cid} without its channel '
+                                 'or schema record')
+            self.connections.append(RecoveredConnection(key, topic, schemas[(k, schema_id)],
+                                                        counts[key]))
+        self._ids = ids
+        last = self._messages[-1][0] if self._messages else 0
+        self.recovery = Recovery(len(self._messages), read, total, int(last), complete)
+
+    def messages(self, connections: Sequence[RecoveredConnection] = ()):
+        """Yield ``(connection, log time [ns], raw CDR)`` in bag order."""
+        by_key = {c.id: c for c in self.connections}
+        wanted = {c.id for c in connections} if connections else set(by_key)
+        for log, _, k, cid, data in self._messages:
+            key = self._ids[(k, cid)]
+            if key in wanted:
+                yield by_key[key], log, data
+
+    def close(self) -> None:
+        """Release the messages."""
+        self._messages = []
+
+
+def _mcap_files(path: str) -> List[str]:
+    """Return the MCAP files of a bag directory (metadata order when readable) or file."""
+    if os.path.isfile(path):
+        return [path] if path.endswith('.mcap') else []
+    listed: List[str] = []
+    try:
+        import yaml
+        with open(os.path.join(path, 'metadata.yaml'), encoding='utf-8') as f:
+            info = yaml.safe_load(f)['rosbag2_bagfile_information']
+        listed = [os.path.join(path, p) for p in info['relative_file_paths']]
+    except (OSError, KeyError, TypeError, ValueError):
+        pass
+    if listed and all(p.endswith('.mcap') and os.path.isfile(p) for p in listed):
+        return listed
+    return sorted(glob.glob(os.path.join(path, '*.mcap')))
+
+
+def _recover(path: str, reason: str) -> StreamedBag:
+    """
+    Read a bag that rosbags refused as a stream of complete chunks, warning what was kept.
+
+    Raises InputError naming ``reason`` when the bag has no MCAP file or no complete
+    message (a file cut inside its first chunk).
+    """
+    files = _mcap_files(path)
+    if not files:
+        raise InputError(f'{path}: {reason}')
+    for name in files:
+        with open(name, 'rb') as f:
+            if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise InputError(f'{path}: {reason}; {os.path.basename(name)} does not '
+                                 'start as an MCAP file')
+    bag = StreamedBag(files)
+    r = bag.recovery
+    if not r.messages:
+        raise InputError(f'{path}: {reason.rstrip(".")}; read as a stream, it has no '
+                         f'complete message (cut inside its first chunk: {r.bytes_total} '
+                         'bytes)')
+    if not r.complete:
+        # stacklevel 1: one location, so the default filter shows it once per bag even
+        # when a command opens the bag twice (replay reads it, then copies it).
+        warnings.warn(
+            f'{path}: cut short ({reason.rstrip(".")}): recovered {r.messages} complete '
+            f'messages up to log time {r.last_log_ns / 1e9:.6f} s from the first '
+            f'{r.bytes_read} of {r.bytes_total} bytes '
+            f'({100.0 * r.bytes_read / max(1, r.bytes_total):.1f} %); the remaining '
+            f'{r.bytes_total - r.bytes_read} bytes (an unfinished chunk or summary) are '
+            'skipped', TirecavWarning, stacklevel=1)
+    return bag
 
 
 def _type_of(conns: list, topic: str) -> str:

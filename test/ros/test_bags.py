@@ -341,7 +341,9 @@ def _bad_bags(tmp_path, store):
     trunc.mkdir()
     (trunc / 'metadata.yaml').write_text((good / 'metadata.yaml').read_text()
                                          .replace('good.mcap', 'truncated.mcap'))
-    (trunc / 'truncated.mcap').write_bytes(data[:len(data) // 2])
+    # Cut inside the first chunk (about 1 MiB): nothing to recover. A cut after complete
+    # chunks is replayed up to them (test_truncated_bags.py).
+    (trunc / 'truncated.mcap').write_bytes(data[:100_000])
     out['truncated'] = trunc
     rnd = tmp_path / 'random.mcap'
     rnd.write_bytes(np.random.default_rng(0).integers(0, 256, 5000, dtype=np.uint8)

@@ -13,8 +13,9 @@ import importlib
 import pkgutil
 import sys
 from typing import Optional, Sequence
+import warnings
 
-from tirecav_core.errors import TirecavError
+from tirecav_core.errors import TirecavError, TirecavWarning
 
 EXIT_USAGE = 2
 
@@ -43,12 +44,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _warning_printer(command: str, fallback):
+    """Return a ``showwarning`` that prints tirecav's warnings as one line each."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, TirecavWarning):
+            print(f'tirecav {command}: warning: {message}', file=sys.stderr)
+        else:
+            fallback(message, category, filename, lineno, file, line)
+    return show
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the command line; return the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        status = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_printer(args.command, warnings.showwarning)
+            status = args.func(args)
     except TirecavError as exc:
         print(f'tirecav {args.command}: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
