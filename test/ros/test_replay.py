@@ -159,7 +159,9 @@ def _bad_inputs(tmp_path):
     data = (good / 'good.mcap').read_bytes()
     cases = {}
     trunc = tmp_path / 'truncated.mcap'
-    trunc.write_bytes(data[:len(data) // 2])
+    # Cut inside the first chunk: nothing to recover (a later cut is replayed up to its
+    # last complete chunk: test_truncated_bags.py).
+    trunc.write_bytes(data[:100_000])
     cases['truncated'] = trunc
     rnd = tmp_path / 'random'
     rnd.mkdir()
