@@ -37,6 +37,7 @@ import time
 
 from tirecav_core.status import REJECTED as REJECTED_STATUSES
 from tirecav_ros.cli.common import add_config_args, ensure_parent
+from tirecav_ros.cli.progress import add_quiet_arg, Progress
 
 #: Statuses whose sample yields no wrench (the core's vocabulary, as text).
 REJECTED = tuple(s.value for s in REJECTED_STATUSES)
@@ -83,6 +84,7 @@ def register(subparsers) -> None:
                                               'for exit status 0 (default '
                                               f'{MAX_REJECTED_SHARE:g})')
     add_config_args(parser)
+    add_quiet_arg(parser)
     parser.set_defaults(func=run)
 
 
@@ -130,16 +132,27 @@ def _choose_stamps(inputs, mode: str, label: str):
 
 def run(args: argparse.Namespace) -> int:
     """Replay the bag; return the exit status."""
+    setups = _wheel_setups(args)
+    for path in (args.csv, args.plot):
+        if path:
+            ensure_parent(path)
+    stages = ['read'] + [f'{k} {s[0]}' for s in setups for k in ('model', 'run')] + ['write']
+    stages += ['csv'] if args.csv else []
+    stages += ['plot'] if args.plot else []
+    with Progress('tirecav replay', stages, args.quiet) as progress:
+        results, counts, marks = _replay(args, setups, progress)
+    return _summary(args, results, counts, marks)
+
+
+def _replay(args, setups, progress):
+    """Read, run and write every wheel; return (results, counts, time marks)."""
     import numpy as np
 
     from tirecav_core.errors import InputError
     from tirecav_core.simulation import Simulator
     from tirecav_ros import bags
 
-    setups = _wheel_setups(args)
-    for path in (args.csv, args.plot):
-        if path:
-            ensure_parent(path)
+    progress.stage('read')
     t0 = time.perf_counter()
     all_inputs = bags.read_wheel_inputs(args.bag, [s[1] for s in setups])
     t1 = time.perf_counter()
@@ -147,11 +160,13 @@ def run(args: argparse.Namespace) -> int:
     t_setup = t_run = 0.0
     for (label, topics, config), inputs in zip(setups, all_inputs):
         inputs, used = _choose_stamps(inputs, args.stamps, label)
+        progress.stage(f'model {label}')
         ta = time.perf_counter()
         # A replay never switches controls: only the configured variant (and its
         # wheel-angle grid when tubes are on) is built, in this thread.
         sim = Simulator(config, case=args.case, background=False, switchable=False)
         tb = time.perf_counter()
+        progress.stage(f'run {label}')
         res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle)
         t_setup += tb - ta
         t_run += time.perf_counter() - tb
@@ -167,18 +182,21 @@ def run(args: argparse.Namespace) -> int:
     t2 = time.perf_counter()
     outputs = [bags.WrenchOutput(inp, acc, w, inp.stamp_ns, cfg.values['frame_id'])
                for _, inp, _, w, acc, _, _, cfg in results]
+    progress.stage('write')
     counts = bags.write_outputs(args.bag, args.out, outputs)
     t3 = time.perf_counter()
     if args.csv:
+        progress.stage('csv')
         _write_csv(args.csv, results)
     if args.plot:
+        progress.stage('plot')
         for label, inputs, _, wrench, accepted, *_ in results:
             path = args.plot
             if len(results) > 1:
                 stem, ext = os.path.splitext(args.plot)
                 path = f'{stem}_{label}{ext or ".png"}'
             _plot(path, inputs.time_s()[accepted], wrench[accepted, 2])
-    return _summary(args, results, counts, (t0, t1, t_setup, t_run, t2, t3))
+    return results, counts, (t0, t1, t_setup, t_run, t2, t3)
 
 
 def _summary(args, results, counts, marks) -> int:

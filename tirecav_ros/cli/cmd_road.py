@@ -14,6 +14,7 @@ import argparse
 
 from tirecav_core.errors import ParameterError
 from tirecav_ros.cli.common import add_config_args, load_config
+from tirecav_ros.cli.progress import add_quiet_arg, Progress
 
 CLASSES = tuple('ABCDEFGH')
 
@@ -51,6 +52,7 @@ def register(subparsers) -> None:
     parser.add_argument('--out', required=True, metavar='BAG',
                         help='bag directory to create (must not exist)')
     add_config_args(parser)
+    add_quiet_arg(parser)
     parser.set_defaults(func=run)
 
 
@@ -72,17 +74,21 @@ def run(args: argparse.Namespace) -> int:
         envelope = (road.contact_length(a, h) if args.envelope_length is None
                     else args.envelope_length)
     speed = args.speed_kmh / 3.6
-    prof = road.iso8608_profile(args.iso_class, speed, args.duration, args.rate_hz,
-                                seed=args.seed, envelope_length_m=envelope)
-    r_e = road.rolling_radius(a, h)
-    angle = road.wheel_angle(prof.distance, r_e)
-    stamps = bags.seconds_to_ns(prof.t + args.start_time)
-    hub = None
-    if args.hub_follow_hz is not None:
-        hub = road.hub_following(prof.z, args.rate_hz, args.hub_follow_hz)
-    counts = bags.write_input_bag(args.out, stamps, prof.z, hub=hub, wheel_angle=angle,
-                                  write_hub=args.hub_zero,
-                                  wheel_joint=config.values['wheel_joint'])
+    with Progress('tirecav road', ('profile', 'hub', 'bag'), args.quiet) as progress:
+        progress.stage('profile')
+        prof = road.iso8608_profile(args.iso_class, speed, args.duration, args.rate_hz,
+                                    seed=args.seed, envelope_length_m=envelope)
+        r_e = road.rolling_radius(a, h)
+        angle = road.wheel_angle(prof.distance, r_e)
+        stamps = bags.seconds_to_ns(prof.t + args.start_time)
+        hub = None
+        progress.stage('hub')
+        if args.hub_follow_hz is not None:
+            hub = road.hub_following(prof.z, args.rate_hz, args.hub_follow_hz)
+        progress.stage('bag')
+        counts = bags.write_input_bag(args.out, stamps, prof.z, hub=hub, wheel_angle=angle,
+                                      write_hub=args.hub_zero,
+                                      wheel_joint=config.values['wheel_joint'])
     n_low, n_nyq = road.iso8608_band(speed, args.duration, args.rate_hz)
     print(f'ISO 8608 class {args.iso_class}: {prof.t.size} samples at {args.rate_hz:g} Hz, '
           f'{speed:.3f} m/s over {prof.distance[-1]:.1f} m')

@@ -18,6 +18,7 @@ import numpy as np
 from tirecav_core.errors import ParameterError
 from tirecav_ros.cli.common import (add_config_args, frequency_grid, load_config, pyplot,
                                     write_csv, write_json)
+from tirecav_ros.cli.progress import add_quiet_arg, Progress
 
 #: Largest number of curves drawn in the PNG (the CSV holds every setting).
 MAX_PLOTTED = 9
@@ -39,6 +40,7 @@ def register(subparsers) -> None:
     p.add_argument('--tuned', action='store_true',
                    help='radius study: tune each tube to the baseline cavity peak')
     p.add_argument('--out', required=True, metavar='DIR', help='output directory')
+    add_quiet_arg(p)
     p.set_defaults(func=run)
 
 
@@ -123,8 +125,12 @@ def run(args: argparse.Namespace) -> int:
     values = parse_values(args.study, args.values)
     if args.tuned and args.study != 'radius':
         raise ParameterError('--tuned', 'applies to the radius study only')
-    result = run_study(args.study, config, args.case, freq, values, tuned=args.tuned)
-    stem, summary = write_study(result, args.out, '-tuned' if args.tuned else '')
+    with Progress(f'tirecav study {args.study}', ('model and sweeps', 'files'),
+                  args.quiet) as progress:
+        progress.stage('model and sweeps')
+        result = run_study(args.study, config, args.case, freq, values, tuned=args.tuned)
+        progress.stage('files')
+        stem, summary = write_study(result, args.out, '-tuned' if args.tuned else '')
     b = summary['baseline']
     print(f'{args.study} study, {args.case} tire: f_010 = {summary["f010_hz"]:.2f} Hz, '
           f'baseline cavity peak |F_z| = {b["peak_fz"]:.4g} {summary["fz_unit"]} at '
