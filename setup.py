@@ -36,5 +36,7 @@ setup(
             'tirecav = tirecav_ros.cli:main',
             'spindle_loads_node = tirecav_ros.spindle_loads_node:main',
         ],
+        # The integration-test kit's fixtures (tirecav_run_node, tirecav_domain_id).
+        'pytest11': ['tirecav = tirecav_ros.testing'],
     },
 )
