@@ -29,8 +29,9 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- pyuff (UFF dataset 58 export of tirecav frf) has no rosdep key: it is installed
-       from PyPI through setup.py's uff extra or requirements.lock. -->
+  <!-- pyuff (UFF dataset 58 export of tirecav frf) and pyfar (IEC 61260-1 bands of
+       tirecav_ros.analysis) have no rosdep key: they are installed from PyPI through
+       setup.py (install_requires, the uff extra) or requirements.lock. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -18,7 +18,7 @@ setup(
         (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
     ],
     package_data={'tirecav_core': ['data/*.yaml', 'data/*.csv']},
-    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'tqdm'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'PyYAML', 'tqdm', 'pyfar'],
     # rosbags: the bag writer subclasses its MCAP storage (internals of 0.11).
     # test: what `colcon test` needs to find and run the pytest suite (colcon-core looks
     # for pytest here; tests_require is not used: colcon-core caps setuptools below 80).

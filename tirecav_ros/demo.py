@@ -108,13 +108,6 @@ def cavity_peak_hz(config_path: str) -> float:
     return best(np.arange(f0 - 1.0, f0 + 1.125, 0.25))
 
 
-def band_level_db(freq: np.ndarray, psd: np.ndarray, band: Sequence[float]) -> float:
-    """Return ``10 log10`` of the PSD integrated over ``band`` [dB re 1 N^2]."""
-    sel = (freq >= band[0]) & (freq <= band[1])
-    power = float(np.sum(psd[sel]) * (freq[1] - freq[0]))   # rectangle rule on the grid
-    return 10.0 * math.log10(max(power, 1e-300))
-
-
 class _Client:
     """The demo's node: publishes the road, records wrenches, calls parameter services."""
 
@@ -318,21 +311,21 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
     t = (stamps - t0_ns) * 1e-9
     fz = wrench[:, 2]
 
-    from scipy.signal import welch
+    from tirecav_ros.analysis import band_power_db, welch_psd
     settle = int(SETTLE_S * rate_hz)
     nper = min(1024, (half - settle) // 2)
-    f_b, p_b = welch(fz[settle:half], fs=rate_hz, nperseg=nper)
-    _, p_a = welch(fz[half + settle:], fs=rate_hz, nperseg=nper)
-    _, r_b = welch(z[settle:half], fs=rate_hz, nperseg=nper)
-    _, r_a = welch(z[half + settle:], fs=rate_hz, nperseg=nper)
+    f_b, p_b, welch = welch_psd(fz[settle:half], rate_hz, nperseg=nper)
+    _, p_a, _ = welch_psd(fz[half + settle:], rate_hz, nperseg=nper)
+    _, r_b, _ = welch_psd(z[settle:half], rate_hz, nperseg=nper)
+    _, r_a, _ = welch_psd(z[half + settle:], rate_hz, nperseg=nper)
     band = (f_cav - CAVITY_HALF_BAND_HZ, f_cav + CAVITY_HALF_BAND_HZ)
-    before = band_level_db(f_b, p_b, band)
-    after = band_level_db(f_b, p_a, band)
-    wide = [band_level_db(f_b, p, CAVITY_SEARCH_HZ) for p in (p_b, p_a)]
+    before = band_power_db(f_b, p_b, band)
+    after = band_power_db(f_b, p_a, band)
+    wide = [band_power_db(f_b, p, CAVITY_SEARCH_HZ) for p in (p_b, p_a)]
     # The two halves see different stretches of road: the change of the transmissibility
     # (F_z PSD over road PSD) removes that difference.
-    trans_change = (after - before) - (band_level_db(f_b, r_a, band)
-                                       - band_level_db(f_b, r_b, band))
+    trans_change = (after - before) - (band_power_db(f_b, r_a, band)
+                                       - band_power_db(f_b, r_b, band))
 
     png = os.path.join(out_dir, 'fz_spectrum.png')
     plt = pyplot()
@@ -347,7 +340,8 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
                  f'{after - before:+.1f} dB at the cavity peak')
     ax.grid(True, which='both', alpha=0.3)
     ax.legend()
-    fig.tight_layout()
+    fig.text(0.5, 0.005, welch.describe(), ha='center', va='bottom', fontsize=7)
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     fig.savefig(png, dpi=120)
     plt.close(fig)
     csv_path = os.path.join(out_dir, 'fz_spectrum.csv')
@@ -370,6 +364,7 @@ def run(out_dir: str, control: str = 'acoustic_damping', duration_s: float = 6.0
         'fz_wide_band_change_db': wide[1] - wide[0],
         'fz_band_level_before_db': before, 'fz_band_level_after_db': after,
         'fz_band_change_db': after - before,
+        'welch': welch.as_dict(),
         'transmissibility_band_change_db': trans_change,
         'node_startup_s': startup_s, 'stream_wall_s': stream_s,
         'switch_wait_s': switch_wait_s,

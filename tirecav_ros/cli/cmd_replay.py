@@ -25,8 +25,9 @@ parameters give a bit-identical output bag. A replay that rejects more than
 output and its summary and exits with status 1.
 
 ``--plot FILE`` writes one PNG with three panels of F_z: spectrogram, PSD (Welch) and
-third-octave band levels in dB re 1 N (IEC 61260-1 base-10 bands); with several wheels,
-one PNG per wheel (``FILE`` with ``_<wheel>`` before the extension).
+one-third-octave band levels in dB re 1 N (IEC 61260-1 base-ten bands), computed by
+:mod:`tirecav_ros.analysis`, with the Welch settings written under the panels; with
+several wheels, one PNG per wheel (``FILE`` with ``_<wheel>`` before the extension).
 """
 
 import argparse
@@ -36,6 +37,7 @@ import sys
 import time
 
 from tirecav_core.status import REJECTED as REJECTED_STATUSES
+from tirecav_ros.analysis import third_octave_levels  # noqa: F401 (this module's API)
 from tirecav_ros.cli.common import add_config_args, ensure_parent
 from tirecav_ros.cli.progress import add_quiet_arg, Progress
 
@@ -266,47 +268,6 @@ def _write_csv(path, results) -> None:
         raise InputError(f'cannot write {path}: {exc.strerror}') from None
 
 
-def third_octave_levels(freq_hz, psd, f_max_hz):
-    """
-    Third-octave band levels of a one-sided PSD, in dB re 1 N.
-
-    Base-10 bands (IEC 61260-1:2014): centres ``10^(k/10)`` Hz, edges
-    ``f_c 10^(+-1/20)``; the band power is the PSD integrated over the band
-    (trapezoid on the Welch grid).
-
-    Parameters
-    ----------
-    freq_hz, psd : ndarray
-        Frequencies [Hz] and one-sided PSD [N^2/Hz].
-    f_max_hz : float
-        Highest upper band edge allowed [Hz].
-
-    Returns
-    -------
-    centres : ndarray
-        Band centre frequencies [Hz].
-    level_db : ndarray
-        ``10 log10(P_band / 1 N^2)`` [dB re 1 N].
-
-    """
-    import numpy as np
-
-    df = freq_hz[1] - freq_hz[0]
-    centres, levels = [], []
-    for k in range(10, 50):
-        fc = 10.0 ** (k / 10.0)
-        lo, hi = fc * 10.0 ** (-0.05), fc * 10.0 ** 0.05
-        if hi > f_max_hz:
-            break
-        if hi - lo < 2.0 * df:
-            continue
-        grid = np.linspace(lo, hi, 64)
-        power = np.trapezoid(np.interp(grid, freq_hz, psd), grid)
-        centres.append(fc)
-        levels.append(10.0 * np.log10(max(power, 1e-300)))
-    return np.array(centres), np.array(levels)
-
-
 def _plot(path, t, fz) -> None:
     import numpy as np
     from scipy import signal
@@ -314,17 +275,20 @@ def _plot(path, t, fz) -> None:
     from tirecav_core.errors import InputError
     from tirecav_ros.cli.common import pyplot
 
+    from tirecav_ros.analysis import welch_psd
+
     if t.size < 64:
         raise InputError(f'--plot: need at least 64 published samples, got {t.size}')
     fs = (t.size - 1) / (t[-1] - t[0])
-    nper = int(min(4096, 2 ** np.floor(np.log2(t.size / 4))))
+    f, pxx, welch = welch_psd(fz, fs)
+    nper = welch.nperseg
     plt = pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 10))
-    f, tt, sxx = signal.spectrogram(fz, fs=fs, nperseg=nper, noverlap=nper // 2)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 10.5))
+    _, tt, sxx = signal.spectrogram(fz, fs=fs, window='hann', nperseg=nper,
+                                    noverlap=nper // 2)
     axes[0].pcolormesh(tt + t[0], f, 10 * np.log10(np.maximum(sxx, 1e-30)), shading='auto')
     axes[0].set(xlabel='time [s]', ylabel='frequency [Hz]',
                 title='F_z spectrogram [dB re 1 N^2/Hz]')
-    f, pxx = signal.welch(fz, fs=fs, nperseg=nper)
     axes[1].semilogy(f, np.maximum(pxx, 1e-30))
     axes[1].set(xlabel='frequency [Hz]', ylabel='PSD [N^2/Hz]', title='F_z PSD (Welch)')
     centres, levels = third_octave_levels(f, pxx, fs / 2)
@@ -332,8 +296,9 @@ def _plot(path, t, fz) -> None:
     axes[2].set_xticks(np.arange(centres.size))
     axes[2].set_xticklabels([f'{c:.3g}' for c in centres], rotation=90)
     axes[2].set(xlabel='third-octave band centre [Hz]', ylabel='level [dB re 1 N]',
-                title='F_z third-octave band levels')
-    fig.tight_layout()
+                title='F_z one-third-octave band levels (IEC 61260-1, base ten)')
+    fig.text(0.5, 0.005, welch.describe(), ha='center', va='bottom', fontsize=7)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
     try:
         fig.savefig(path, dpi=100)
     except OSError as exc:
