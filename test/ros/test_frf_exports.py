@@ -164,3 +164,10 @@ def test_csv_with_several_inputs_names_each(tmp_path):
     for k, inp in enumerate(('force', 'hub')):
         got = rows[f'fz_{inp}_re'] + 1j * rows[f'fz_{inp}_im']
         assert_close(got, H[:, 2, k], 1e-9)
+
+
+def test_plot_of_a_few_frequencies_has_magnitude_and_phase(tmp_path):
+    """``--freqs ... --plot``: a PNG (markers for a few frequencies)."""
+    png = tmp_path / 'frf.png'
+    run('frf', '--freqs', '150,220.5,238', '--plot', str(png))
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'

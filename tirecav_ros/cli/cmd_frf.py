@@ -48,7 +48,8 @@ def register(subparsers) -> None:
     out = p.add_mutually_exclusive_group()
     out.add_argument('--json', action='store_true', help='print JSON')
     out.add_argument('--csv', metavar='FILE', help='write magnitude/phase/re/im columns')
-    p.add_argument('--plot', metavar='FILE', help='PNG of |F| and |M|')
+    p.add_argument('--plot', metavar='FILE',
+                   help='PNG of magnitude and phase of F and M (first input)')
     p.add_argument('--uff', metavar='FILE', help='write UFF dataset 58 records')
     p.add_argument('--mat', metavar='FILE', help='write a MATLAB (.mat) file')
     p.set_defaults(func=run)
@@ -79,20 +80,36 @@ def compute_inputs(config, case: str, input_text, no_cavity: bool, freq_hz: np.n
     return names, model.system.frf(freq_hz, inputs=names)
 
 
-def plot(path: str, freq_hz, H, title: str) -> None:
-    """Write a PNG of the force and moment magnitudes."""
+def plot(path: str, freq_hz, H, title: str, unit: str = 'unit') -> None:
+    """
+    Write a PNG of the FRF: magnitude and phase of the forces and of the moments.
+
+    Phase in degrees, wrapped to (-180, 180], convention exp(+i omega t); components
+    that vanish (below 1e-12 of the largest) are left out; a few frequencies are drawn
+    as markers.
+    """
     plt = pyplot()
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True,
+                             gridspec_kw={'height_ratios': [3, 2, 3, 2]})
+    style = {'marker': 'o', 'ls': 'none'} if freq_hz.size < 12 else {}
+    scale = np.max(np.abs(H)) or 1.0
     for i, name in enumerate(WRENCH):
-        ax = axes[0] if i < 3 else axes[1]
-        if np.any(np.abs(H[:, i]) > 1e-12 * np.max(np.abs(H))):
-            ax.semilogy(freq_hz, np.abs(H[:, i]), label=name)
-    axes[0].set_ylabel('|F| per unit input')
-    axes[1].set_ylabel('|M| per unit input')
-    axes[1].set_xlabel('frequency [Hz]')
+        mag_ax, ph_ax = (axes[0], axes[1]) if i < 3 else (axes[2], axes[3])
+        if np.any(np.abs(H[:, i]) > 1e-12 * scale):
+            mag_ax.semilogy(freq_hz, np.abs(H[:, i]), label=name, **style)
+            ph_ax.plot(freq_hz, np.degrees(np.angle(H[:, i])), label=name, **style)
+    axes[0].set_ylabel(f'|F| [N/{unit}]')
+    axes[1].set_ylabel('phase of F [deg]')
+    axes[2].set_ylabel(f'|M| [N m/{unit}]')
+    axes[3].set_ylabel('phase of M [deg]')
+    axes[3].set_xlabel('frequency [Hz]')
+    for ax in axes[1::2]:
+        ax.set_ylim(-185, 185)
+        ax.set_yticks([-180, -90, 0, 90, 180])
     for ax in axes:
         ax.grid(True, which='both', alpha=0.3)
-        ax.legend(loc='upper right')
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc='upper right', fontsize=8)
     axes[0].set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -153,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
         cav = 'coupled' if cavity else 'in vacuo'
         unit = UNITS[names[0]]
         plot(args.plot, freq, H[:, :, 0], f'{args.case} tire, {cav}: spindle wrench per '
-             f'{unit} of {names[0]}')
+             f'{unit} of {names[0]}', unit)
         print(f'wrote {args.plot}')
     if not (args.json or args.csv or args.plot or args.uff or args.mat):
         for k, input_name in enumerate(names):

@@ -1,6 +1,16 @@
-"""``tirecav report``: regenerate the seed's results as plots, CSV and markdown tables."""
+"""
+``tirecav report``: regenerate the seed's results as plots, CSV and markdown tables.
+
+``--out DIR`` receives the figures (PNG, data beside them in CSV), ``README.md`` with
+the validation tables and ``report.html``: one self-contained page (figures embedded as
+PNG data, no external file, style or script) with the same tables and every figure,
+the design studies' included.
+"""
 
 import argparse
+import base64
+import glob
+import html
 import os
 
 import numpy as np
@@ -55,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         stages += [f'{name} study' for name in STUDIES]
     with Progress('tirecav report', stages, args.quiet) as progress:
         path = _report(args, config, progress)
-    print(f'wrote {path} and the figures beside it')
+    print(f'wrote {path}, report.html and the figures beside them')
     return 0
 
 
@@ -105,7 +115,71 @@ def _report(args, config, progress) -> str:
     path = os.path.join(out, 'README.md')
     with open(path, 'w', encoding='utf-8') as f:
         f.write('\n'.join(lines) + '\n')
+    write_html(os.path.join(out, 'report.html'), lines, out)
     return path
+
+
+def _inline(text: str) -> str:
+    """Escape a markdown line for HTML, with `code` spans."""
+    parts = html.escape(text).split('`')
+    return ''.join(f'<code>{p}</code>' if i % 2 else p for i, p in enumerate(parts))
+
+
+def markdown_to_html(lines) -> str:
+    """Convert the report's markdown (headings, tables, lists, paragraphs) to HTML."""
+    body, table, items = [], [], []
+
+    def flush():
+        if table:
+            rows = [r for r in table if not set(r.replace('|', '').strip()) <= set('-: ')]
+            cells = [[c.strip() for c in r.strip().strip('|').split('|')] for r in rows]
+            head = ''.join(f'<th>{_inline(c)}</th>' for c in cells[0])
+            rest = ''.join('<tr>' + ''.join(f'<td>{_inline(c)}</td>' for c in row) + '</tr>'
+                           for row in cells[1:])
+            body.append(f'<table><thead><tr>{head}</tr></thead><tbody>{rest}</tbody>'
+                        '</table>')
+            table.clear()
+        if items:
+            body.append('<ul>' + ''.join(f'<li>{_inline(i)}</li>' for i in items) + '</ul>')
+            items.clear()
+    for line in lines:
+        if line.startswith('|'):
+            table.append(line)
+            continue
+        if line.startswith('- '):
+            items.append(line[2:])
+            continue
+        flush()
+        if line.startswith('#'):
+            level = min(6, len(line) - len(line.lstrip('#')))
+            body.append(f'<h{level}>{_inline(line.lstrip("#").strip())}</h{level}>')
+        elif line.strip():
+            body.append(f'<p>{_inline(line)}</p>')
+    flush()
+    return '\n'.join(body)
+
+
+def write_html(path: str, lines, out: str) -> None:
+    """Write one self-contained HTML page: the tables of ``lines`` and every PNG of out."""
+    figures = []
+    for png in sorted(glob.glob(os.path.join(out, '*.png'))) + sorted(
+            glob.glob(os.path.join(out, 'studies', '*.png'))):
+        with open(png, 'rb') as f:
+            data = base64.b64encode(f.read()).decode('ascii')
+        name = os.path.relpath(png, out)
+        figures.append(f'<figure><img alt="{html.escape(name)}" '
+                       f'src="data:image/png;base64,{data}"><figcaption>'
+                       f'{html.escape(name)}</figcaption></figure>')
+    page = ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            '<title>tirecav report</title><style>'
+            'body{font-family:sans-serif;max-width:60em;margin:auto;padding:1em}'
+            'table{border-collapse:collapse;margin:1em 0}'
+            'td,th{border:1px solid #bbb;padding:.2em .5em;text-align:left}'
+            'img{max-width:100%}figure{margin:1.5em 0}</style></head><body>\n'
+            + markdown_to_html(lines) + '\n<h2>Figures</h2>\n' + '\n'.join(figures)
+            + '\n</body></html>\n')
+    with open(path, 'w', encoding='utf-8') as f:
+        f.write(page)
 
 
 def _chapter_4(config, out, progress) -> list:
