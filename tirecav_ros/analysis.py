@@ -162,6 +162,16 @@ def third_octave_bands(f_lo_hz: float, f_hi_hz: float
     return nominal[keep], exact[keep], lower[keep], upper[keep]
 
 
+def nominal_frequencies(exact_hz) -> NDArray:
+    """Return the IEC 61260-1 nominal mid-band frequencies (pyfar's) of exact ones [Hz]."""
+    exact_hz = np.atleast_1d(np.asarray(exact_hz, dtype=float))
+    if not exact_hz.size:
+        return exact_hz
+    nominal, exact, _, _ = third_octave_bands(exact_hz.min() * 10 ** -0.05 * (1 - 1e-9),
+                                              exact_hz.max() * 10 ** 0.05 * (1 + 1e-9))
+    return np.array([nominal[np.argmin(np.abs(exact / f - 1.0))] for f in exact_hz])
+
+
 def third_octave_levels(freq_hz, psd, f_max_hz: float,
                         f_min_hz: float = THIRD_OCTAVE_FMIN_HZ) -> Tuple[NDArray, NDArray]:
     """

@@ -18,6 +18,9 @@ def test_bands_are_the_iec_61260_base_ten_ones():
     np.testing.assert_allclose(upper, want * 10 ** 0.05, rtol=1e-12)
     assert nominal[:4].tolist() == [20.0, 25.0, 31.5, 40.0]
     assert nominal[-1] == 4000.0
+    # The nominal labels of the exact mid-band frequencies (pyfar's IEC 61260-1 table).
+    labels = analysis.nominal_frequencies(exact[[0, 5, 10, 23]])
+    assert labels.tolist() == [20.0, 63.0, 200.0, 4000.0]
 
 
 def test_flat_psd_gives_the_bandwidth_law():

@@ -275,7 +275,7 @@ def _plot(path, t, fz) -> None:
     from tirecav_core.errors import InputError
     from tirecav_ros.cli.common import pyplot
 
-    from tirecav_ros.analysis import welch_psd
+    from tirecav_ros.analysis import nominal_frequencies, welch_psd
 
     if t.size < 64:
         raise InputError(f'--plot: need at least 64 published samples, got {t.size}')
@@ -294,8 +294,9 @@ def _plot(path, t, fz) -> None:
     centres, levels = third_octave_levels(f, pxx, fs / 2)
     axes[2].bar(np.arange(centres.size), levels)
     axes[2].set_xticks(np.arange(centres.size))
-    axes[2].set_xticklabels([f'{c:.3g}' for c in centres], rotation=90)
-    axes[2].set(xlabel='third-octave band centre [Hz]', ylabel='level [dB re 1 N]',
+    axes[2].set_xticklabels([f'{c:g}' for c in nominal_frequencies(centres)], rotation=90)
+    axes[2].set(xlabel='third-octave band, nominal mid-band frequency [Hz]',
+                ylabel='level [dB re 1 N]',
                 title='F_z one-third-octave band levels (IEC 61260-1, base ten)')
     fig.text(0.5, 0.005, welch.describe(), ha='center', va='bottom', fontsize=7)
     fig.tight_layout(rect=(0, 0.02, 1, 1))
