@@ -139,6 +139,8 @@ class SpindleLoadsNode(Node):
 
         from tirecav_core.simulation import Simulator
         started = time.perf_counter()
+        self.get_logger().info('building the control variants that do not turn with the '
+                               'wheel (the road_height subscription follows)')
         store = VariantStore(values['variant_cache_dir'] or default_store_root())
         # Background assembly in a process of its own: a thread here would take the
         # interpreter lock from the road loop for most of a minute (docs/node.md).
@@ -154,6 +156,8 @@ class SpindleLoadsNode(Node):
         gc.collect()
         _return_freed_memory()
         self._preload = np.asarray(self._sim.preload, dtype=float)
+        self._background_total = self._factory.pending()
+        self._background_logged = -1
         self._requested = dict(self._sim.controls)
         self._controls_pending = 0
         self._last_change: Optional[Future] = None
@@ -490,10 +494,26 @@ class SpindleLoadsNode(Node):
 
     def publish_diagnostics(self) -> None:
         """Publish one ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics``."""
+        self._log_background_progress()
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.status = [self.diagnostic_status()]
         self._diag_pub.publish(msg)
+
+    def _log_background_progress(self) -> None:
+        """Log how far the builder process has got, when it moved (diagnostics period)."""
+        pending = self._factory.pending()
+        self._background_total = max(self._background_total, pending)
+        if pending == self._background_logged:
+            return
+        self._background_logged = pending
+        done = self._background_total - pending
+        if pending:
+            self.get_logger().info(f'background variants: {done} of '
+                                   f'{self._background_total} built')
+        elif self._background_total:
+            self.get_logger().info(f'background variants: all {self._background_total} '
+                                   'built')
 
 
 def _return_freed_memory() -> None:
