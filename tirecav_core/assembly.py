@@ -4,7 +4,7 @@ The assembled second-order system: one set of matrices for every solver.
 Equations (time convention exp(+i omega t) for the frequency domain)::
 
     M x'' + C x' + (K + i K_loss) x = B u + B_acc u''
-    y = Cx x + D u
+    y = (Cx + i Cx_loss) x + D u
 
 ``x`` holds the structural modal coordinates, the acoustic modal pressures and the
 states of any control (secondary cavities), in that order; ``u`` the inputs (road
@@ -14,9 +14,13 @@ point, in the wheel frame (REP 103: x forward, y left along the spin axis, z up)
 
 ``K_loss`` is the hysteretic (loss-factor) part, exact in the frequency domain;
 :meth:`AssembledSystem.viscous_equivalent` maps it to modal viscous damping for the
-time domain. ``B_acc`` carries inertial loads of input accelerations (hub motion, the
-moving contact patch). ``D`` is the static (residual-flexibility) correction of the
-truncated modes.
+time domain. ``Cx_loss`` is the hysteretic part of an output that is a force carried by
+the lossy material (the sidewalls' reaction on the hub): with the complex modulus
+E (1 + i eta) that force is (1 + i eta) times its elastic part (Nashif, Jones and
+Henderson, *Vibration Damping*, 1985, ch. 3, the complex modulus); leaving it out makes
+the hub's driving point active (``docs/model.md`` 7). ``B_acc`` carries inertial loads
+of input accelerations (hub motion, the moving contact patch). ``D`` is the static
+(residual-flexibility) correction of the truncated modes.
 """
 
 from __future__ import annotations
@@ -95,6 +99,10 @@ class AssembledSystem:
         One label per state, e.g. ``s:cos:m1:n1:b0``, ``a:q0:p1:l0:cos``.
     input_names, output_names : tuple of str
         Names of the columns of B and of the rows of Cx.
+    Cx_loss : ndarray, shape (n_out, n), optional
+        Hysteretic part of the output (frequency domain: ``y = (Cx + i Cx_loss) x``):
+        the loss share of a force transmitted through the lossy material. None: zero.
+        Replace it with Cx when the outputs change (a displacement readout has none).
     extra : tuple of (P, Q, g)
         Frequency-dependent low-rank terms of the dynamic stiffness, exact in the
         frequency domain only: ``Z(omega) += g(omega) P @ Q`` with P (n, r), Q (r, n)
@@ -115,13 +123,17 @@ class AssembledSystem:
     input_names: Tuple[str, ...]
     output_names: Tuple[str, ...] = WRENCH
     extra: Tuple[Tuple[NDArray, NDArray, Callable[[float], complex]], ...] = ()
+    Cx_loss: Optional[NDArray] = None
 
     def __post_init__(self) -> None:
         n = self.M.shape[0]
         n_in = self.B.shape[1]
         n_out = self.Cx.shape[0]
+        if self.Cx_loss is None:
+            object.__setattr__(self, 'Cx_loss', np.zeros_like(self.Cx, dtype=float))
         shapes = {'M': (n, n), 'C': (n, n), 'K': (n, n), 'K_loss': (n, n),
-                  'B': (n, n_in), 'B_acc': (n, n_in), 'Cx': (n_out, n), 'D': (n_out, n_in)}
+                  'B': (n, n_in), 'B_acc': (n, n_in), 'Cx': (n_out, n), 'D': (n_out, n_in),
+                  'Cx_loss': (n_out, n)}
         for name, shape in shapes.items():
             actual = np.shape(getattr(self, name))
             if actual != shape:
@@ -167,7 +179,7 @@ class AssembledSystem:
         i_in = self._index(self.input_names, inputs)
         i_out = self._index(self.output_names, outputs)
         B, Bacc = self.B[:, i_in], self.B_acc[:, i_in]
-        Cx, D = self.Cx[i_out], self.D[np.ix_(i_out, i_in)]
+        Cx, D = self.output_matrix()[i_out], self.D[np.ix_(i_out, i_in)]
         omega = 2.0 * np.pi * freq_hz
         if method == 'direct':
             Kc = self.K + 1j * self.K_loss
@@ -210,6 +222,12 @@ class AssembledSystem:
                 x = x - HP @ np.linalg.solve(eye + GQ @ HP, GQ @ x)
             out[k] = Cx @ x + D
         return out
+
+    def output_matrix(self) -> NDArray:
+        """Return the frequency-domain output matrix ``Cx + i Cx_loss`` (real if no loss)."""
+        if not np.any(self.Cx_loss):
+            return self.Cx
+        return self.Cx + 1j * self.Cx_loss
 
     def transfer(self, freq_hz: NDArray, forces: NDArray, readout: NDArray) -> NDArray:
         """
@@ -313,15 +331,19 @@ class AssembledSystem:
         AssembledSystem
             ``K_loss`` zero, the damping in C. Off resonance the viscous form damps in
             proportion to omega / omega_k. Frequency-dependent terms (:attr:`extra`)
-            are dropped: the time domain uses the constant matrices.
+            are dropped: the time domain uses the constant matrices. So is the loss
+            share of the outputs (:attr:`Cx_loss`): the time-domain wrench is the elastic
+            part of the transmitted force, first order in the loss factor below the
+            structure's resonances (``docs/model.md`` 7).
 
         """
         if mapping not in ('coupled', 'uncoupled'):
             raise TirecavError(f"viscous_equivalent: mapping must be 'coupled' or "
                                f"'uncoupled', got {mapping!r}")
         zero = np.zeros_like(self.K_loss)
+        no_out = np.zeros_like(self.Cx)
         if not np.any(self.K_loss):
-            return replace(self, K_loss=zero, extra=())
+            return replace(self, K_loss=zero, extra=(), Cx_loss=no_out)
         if mapping == 'uncoupled':
             off = self.K_loss - np.diag(np.diag(self.K_loss))
             if np.any(off != 0.0):
@@ -335,7 +357,8 @@ class AssembledSystem:
                 raise TirecavError('viscous_equivalent: lossy coordinate without a '
                                    'positive stiffness and mass')
             c[mask] = kl[mask] / np.sqrt(k[mask] / m[mask])
-            return replace(self, C=self.C + np.diag(c), K_loss=zero, extra=())
+            return replace(self, C=self.C + np.diag(c), K_loss=zero, extra=(),
+                           Cx_loss=no_out)
         m = np.abs(np.diag(self.M))
         scale = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
         S = scale[:, None] * scale[None, :]
@@ -346,7 +369,7 @@ class AssembledSystem:
         Cm = E / np.sqrt(np.outer(w, w))       # e_jk / sqrt(omega_j omega_k)
         Cs = Ms @ V @ Cm @ Vinv
         C_add = Cs.real / S
-        return replace(self, C=self.C + C_add, K_loss=zero, extra=())
+        return replace(self, C=self.C + C_add, K_loss=zero, extra=(), Cx_loss=no_out)
 
     def pruned(self) -> 'AssembledSystem':
         """
@@ -366,7 +389,7 @@ class AssembledSystem:
         pattern = pattern | pattern.T
         _, comp = connected_components(csr_matrix(pattern), directed=False)
         driven = np.any(self.B != 0, axis=1) | np.any(self.B_acc != 0, axis=1)
-        read = np.any(self.Cx != 0, axis=0)
+        read = np.any(self.Cx != 0, axis=0) | np.any(self.Cx_loss != 0, axis=0)
         keep_comp = np.intersect1d(comp[driven], comp[read])
         keep = np.isin(comp, keep_comp)
         if np.all(keep):
@@ -376,8 +399,8 @@ class AssembledSystem:
         extra = tuple((P[idx], Q[:, idx], g) for P, Q, g in self.extra)
         return replace(self, M=self.M[sub], C=self.C[sub], K=self.K[sub],
                        K_loss=self.K_loss[sub], B=self.B[idx], B_acc=self.B_acc[idx],
-                       Cx=self.Cx[:, idx], state_labels=tuple(self.state_labels[i]
-                                                              for i in idx),
+                       Cx=self.Cx[:, idx], Cx_loss=self.Cx_loss[:, idx],
+                       state_labels=tuple(self.state_labels[i] for i in idx),
                        extra=extra)
 
     def select_inputs(self, names: Sequence[str]) -> 'AssembledSystem':
@@ -415,7 +438,7 @@ class Builder:
     _diag: List[Tuple[NDArray, NDArray, NDArray, NDArray]] = field(default_factory=list)
     _terms: List[Tuple[str, str, str, NDArray]] = field(default_factory=list)
     _inputs: List[Tuple[str, str, NDArray, NDArray]] = field(default_factory=list)
-    _outputs: List[Tuple[str, NDArray]] = field(default_factory=list)
+    _outputs: List[Tuple[str, NDArray, float]] = field(default_factory=list)
     _feedthrough: List[NDArray] = field(default_factory=list)
     _extra: List[Tuple[str, NDArray, str, NDArray, Callable[[float], complex]]] = field(
         default_factory=list)
@@ -459,9 +482,14 @@ class Builder:
                              z if acceleration is None
                              else np.asarray(acceleration, float).reshape(n)))
 
-    def add_output(self, block: str, matrix: NDArray) -> None:
-        """Add ``matrix`` (n_out, block size) to the output matrix Cx."""
-        self._outputs.append((block, np.asarray(matrix, dtype=float)))
+    def add_output(self, block: str, matrix: NDArray, loss_factor: float = 0.0) -> None:
+        """
+        Add ``matrix`` (n_out, block size) to the output matrix Cx.
+
+        ``loss_factor`` eta adds ``eta * matrix`` to Cx_loss: the output is the elastic
+        part of a force carried by material of complex modulus E (1 + i eta).
+        """
+        self._outputs.append((block, np.asarray(matrix, dtype=float), float(loss_factor)))
 
     def add_feedthrough(self, matrix: NDArray) -> None:
         """Add ``matrix`` (n_out, n_in) to D."""
@@ -496,8 +524,10 @@ class Builder:
             B[self._blocks[block], j] += force
             B_acc[self._blocks[block], j] += acc
         Cx = np.zeros((n_out, n))
-        for block, matrix in self._outputs:
+        Cx_loss = np.zeros((n_out, n))
+        for block, matrix, eta in self._outputs:
             Cx[:, self._blocks[block]] += matrix
+            Cx_loss[:, self._blocks[block]] += eta * matrix
         D = np.zeros((n_out, n_in))
         for matrix in self._feedthrough:
             D += matrix
@@ -512,4 +542,5 @@ class Builder:
                                B=B, B_acc=B_acc, Cx=Cx, D=D,
                                state_labels=tuple(self._labels),
                                input_names=tuple(self.input_names),
-                               output_names=tuple(self.output_names), extra=tuple(extra))
+                               output_names=tuple(self.output_names), extra=tuple(extra),
+                               Cx_loss=Cx_loss)

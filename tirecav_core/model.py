@@ -117,7 +117,12 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     w2 = structure.omega ** 2
     builder.add_block('structure', structure.labels, M=np.eye(n_s), K=np.diag(w2),
                       K_loss=np.diag(tire.loss_factor * w2))
-    builder.add_output('structure', structure.dynamic_output())
+    # With sidewalls the wrench is the force the lossy sidewalls carry: with the complex
+    # modulus it is (1 + i eta) times its elastic part (assembly.Cx_loss); without it the
+    # hub's driving point is active (docs/model.md 7). The seed's pinned band keeps the
+    # seed's real bead reactions (3.43-3.44) exactly.
+    eta_out = tire.loss_factor if structure.basis.sliding else 0.0
+    builder.add_output('structure', structure.dynamic_output(), loss_factor=eta_out)
 
     gamma_z = structure.rigid_participation()[2]
     acc_loads = {'hub': -gamma_z}            # generalised force per unit hub acceleration
@@ -155,7 +160,7 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
             from tirecav_core.secondary import add_secondary_cavities
             add_secondary_cavities(builder, block, config, wheel_angle_rad)
 
-    _add_residual_modes(builder, structure, acc_loads, tire.loss_factor)
+    _add_residual_modes(builder, structure, acc_loads, tire.loss_factor, eta_out)
     system = builder.build()
     if config.wheel_side == 'right':
         system, preload = _mirror(system, preload)
@@ -192,7 +197,8 @@ def _mirror(system: AssembledSystem, preload: NDArray):
     plane, which the mirror leaves alone, so inputs and angles are unchanged.
     """
     from dataclasses import replace
-    return (replace(system, Cx=MIRROR[:, None] * system.Cx, D=MIRROR[:, None] * system.D),
+    return (replace(system, Cx=MIRROR[:, None] * system.Cx, D=MIRROR[:, None] * system.D,
+                    Cx_loss=MIRROR[:, None] * system.Cx_loss),
             MIRROR * np.asarray(preload))
 
 
@@ -241,7 +247,7 @@ def _structure(tire, model, contact):
 
 
 def _add_residual_modes(builder: Builder, structure: Structure, acc_loads: dict,
-                        loss_factor: float) -> None:
+                        loss_factor: float, output_loss: float = 0.0) -> None:
     """
     Add one residual pseudo-mode per acceleration input.
 
@@ -249,6 +255,8 @@ def _add_residual_modes(builder: Builder, structure: Structure, acc_loads: dict,
     ``R = residual_output(f)``: a mass-like feed-through. It is carried by a stiff
     single-degree-of-freedom coordinate ``q'' + w_r^2 q = u''`` with output ``R w_r^2 q``,
     which equals ``-omega^2 R u`` to a relative error (omega / w_r)^2 below w_r.
+    ``output_loss`` is the loss share of that output (``Cx_loss``): the pseudo-mode's
+    loss factor then cancels in the transmitted force, as for a truncated mode's.
     """
     w_r = 2.0 * np.pi * RESIDUAL_MODE_FACTOR * structure.model.structure_fmax_hz
     for name in builder.input_names:
@@ -262,4 +270,4 @@ def _add_residual_modes(builder: Builder, structure: Structure, acc_loads: dict,
         builder.add_block(block, [f'r:{name}'], M=np.eye(1), K=np.eye(1) * w_r ** 2,
                           K_loss=np.eye(1) * loss_factor * w_r ** 2)
         builder.add_input(block, name, acceleration=np.ones(1))
-        builder.add_output(block, (R * w_r ** 2)[:, None])
+        builder.add_output(block, (R * w_r ** 2)[:, None], loss_factor=output_loss)

@@ -415,7 +415,9 @@ def _driving_point_mobility(model, freq_hz):
     for i, lab in enumerate(st.labels):
         if lab in s.state_labels:
             row[0, s.state_labels.index(lab)] = g[i]
-    w_sys = replace(s, Cx=row, D=np.zeros((1, len(s.input_names))), output_names=('w',))
+    # a displacement readout: no loss share (Cx_loss is that of the wrench rows)
+    w_sys = replace(s, Cx=row, Cx_loss=np.zeros_like(row), D=np.zeros((1, len(s.input_names))),
+                    output_names=('w',))
     H = w_sys.frf(freq_hz, inputs=[s.input_names[0]])[:, 0, 0]
     return 1j * 2 * math.pi * freq_hz * H
 
@@ -446,7 +448,7 @@ def _balanced(system):
     T = np.diag(t)
     return replace(system, M=T @ system.M @ T, C=T @ system.C @ T, K=T @ system.K @ T,
                    K_loss=T @ system.K_loss @ T, B=T @ system.B, B_acc=T @ system.B_acc,
-                   Cx=system.Cx @ T,
+                   Cx=system.Cx @ T, Cx_loss=system.Cx_loss @ T,
                    extra=tuple((T @ P, Q @ T, g) for P, Q, g in system.extra))
 
 

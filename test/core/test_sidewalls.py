@@ -117,13 +117,49 @@ def test_loaded_cavity_splits_fore_aft_below_vertical():
     assert splits[0] < splits[1] < splits[2]
 
 
-@pytest.mark.parametrize('case', ['free'])
+@pytest.mark.parametrize('case', ['free', 'deformed'])
 def test_passivity_with_sidewalls(case):
-    """The hub's driving point with sidewalls absorbs power at every frequency."""
-    m = build_model(REAL, case)
-    s = m.system
-    f = np.linspace(5.0, 400.0, 80)
+    """The hub's driving point, free and loaded, absorbs power from 1 Hz to 1 kHz."""
+    s = build_model(REAL, case).system
+    f = np.geomspace(1.0, 1000.0, 400)
     H = s.frf(f, inputs=['hub'], outputs=['fz'])[:, 0, 0]
-    # the tire's force on the hub per unit hub displacement: power into the tire
-    # Re(-i w H* ...) >= 0 means Im(H) <= 0 (a passive dynamic stiffness -H)
+    # H is the tire's force on the hub per unit hub displacement; the power the hub puts
+    # in is -omega Im(H) |z|^2 / 2 >= 0, so Im(H) <= 0. Bound: round-off of the eigen-path
+    # (~1e-12 of max |H|, x1000); the missing loss share of the sidewall force gave
+    # Im(H) = +4e-4 |H| at 5 Hz on the loaded tire.
     assert np.all(H.imag <= 1e-9 * np.abs(H).max())
+    if case == 'free':
+        # Below the ring modes the band follows the rim rigidly and its supports hardly
+        # deform: a base-driven mass on a spring k (1 + i eta) transmits
+        # Im/Re = -eta (f/f_n)^2 (1e-5 at 1 Hz, f_n = 54 Hz), not -eta (the elastic part
+        # alone). eta / 10 separates the two by a factor of 300.
+        assert abs(H[0].imag / H[0].real) < 0.1 * REAL.tire.loss_factor
+
+
+def _point_columns(model, points):
+    """Generalised-force columns of unit radial point forces at (x, theta), all states."""
+    st = model.structure
+    cols = np.zeros((model.system.n_states, len(points)))
+    for j, (x, th) in enumerate(points):
+        cols[:st.n_dynamic, j] = st.dynamic_load(st.point_force(x, th))
+    return cols
+
+
+def test_reciprocity_with_sidewalls():
+    """Free tire with sidewalls and gas: w_1 / F_2 = w_2 / F_1 (Maxwell-Betti), 1-1000 Hz."""
+    model = build_model(REAL, 'free', prune=False)
+    L = REAL.tire.width
+    F = _point_columns(model, [(0.5 * L, np.pi / 2), (0.3 * L, 2.0), (0.7 * L, 0.4)])
+    f = np.linspace(1.0, 1000.0, 600)
+    H = model.system.transfer(f, F, F.T)
+    scale = np.abs(H).max()
+    # The coupled system is unsymmetric (M has S^T below, K has -S above) but its
+    # transfer is reciprocal; a sign or factor slip in a sidewall, prestress or gas term
+    # shows at its own size. 1e-9: round-off amplified by the eigenvector basis.
+    for i in range(3):
+        for j in range(i):
+            np.testing.assert_allclose(H[:, i, j] / scale, H[:, j, i] / scale, atol=1e-9)
+    # and the driving points absorb power: Re of the mobility i omega H_ii >= 0
+    for i in range(3):
+        mobility = 1j * 2 * np.pi * f * H[:, i, i]
+        assert np.all(mobility.real >= -1e-9 * np.abs(mobility).max())
