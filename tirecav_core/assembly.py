@@ -495,6 +495,13 @@ class Builder:
         """Add ``matrix`` (n_out, n_in) to D."""
         self._feedthrough.append(np.asarray(matrix, dtype=float))
 
+    def add_feedthrough_columns(self, columns: Dict[str, NDArray]) -> None:
+        """Add output columns (n_out,) per named input to D; other inputs get none."""
+        D = np.zeros((len(self.output_names), len(self.input_names)))
+        for name, col in columns.items():
+            D[:, self.input_names.index(name)] += np.asarray(col, dtype=float)
+        self._feedthrough.append(D)
+
     def add_frequency_term(self, rows: str, P: NDArray, cols: str, Q: NDArray,
                            g: Callable[[float], complex]) -> None:
         """

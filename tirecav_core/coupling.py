@@ -114,16 +114,19 @@ def rim_wrench(cavity: CavityModes, spindle_offset: float) -> NDArray:
     return out
 
 
-def hub_source(cavity: CavityModes) -> NDArray:
+def hub_source(cavity: CavityModes, axis: str = 'z') -> NDArray:
     """
-    Return ``int psi_k n_z dS`` over the cavity walls [m^2] (n out of the air).
+    Return ``int psi_k n_e dS`` over the cavity walls [m^2] (n out of the air), e = z or x.
 
     n_z is ``-cos th`` on the shell (r = a, n = e_r), ``+cos th`` on the rim (r = b,
-    n = -e_r) and 0 on the side plates: only (0, 1, l, cos) modes are driven.
+    n = -e_r) and 0 on the side plates: only (0, 1, l, cos) modes are driven. n_x is
+    ``-sin th`` on the shell and ``+sin th`` on the rim (e_r . x = -sin th, the angle from
+    the patch, x forward): only (0, 1, l, sin) modes, the same integral.
     """
     a, b, L = cavity.outer_radius, cavity.inner_radius, cavity.width
     R = cavity.radial(np.array([a, b]))
-    sel = (cavity.q == 0) & (cavity.p == 1) & (cavity.orientation == 0)
+    orientation = {'z': 0, 'x': 1}[axis]
+    sel = (cavity.q == 0) & (cavity.p == 1) & (cavity.orientation == orientation)
     return np.where(sel, np.pi * L * (b * R[1] - a * R[0]), 0.0)
 
 
@@ -225,7 +228,7 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
             builder.add_input('structure', drive, force=-g * s0 * dv)
             builder.add_input('structure', 'hub', force=g * s0 * dv)
             d_col = -g * R[:, k] * dv
-            builder.add_feedthrough(np.column_stack([d_col, -d_col]))
+            builder.add_feedthrough_columns({drive: d_col, 'hub': -d_col})
             uniform_input[0] += -g * dv
             uniform_input[1] += g * dv
 
@@ -252,6 +255,8 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
     if config.rim_pressure_path:
         builder.add_output('cavity', rim_wrench(cav, config.tire.spindle_offset))
     builder.add_input('cavity', 'hub', acceleration=-hub_source(cav))
+    if 'hub-x' in builder.input_names:
+        builder.add_input('cavity', 'hub-x', acceleration=-hub_source(cav, 'x'))
     if unit_field is not None:
         src = S_basis[:, dyn].T @ unit_field                     # per unit eps''
         builder.add_input('cavity', drive, acceleration=-src)

@@ -8,7 +8,8 @@ command line, the state-space and the node:
   ``force`` [N] and ``hub`` (hub vertical displacement [m]);
 - case ``deformed``: the tire on the road with the contact patch held at the static
   depth h_bar (seed 2.2, model-notes item 4); inputs ``road`` (road height under the
-  patch [m]) and ``hub`` [m]; the patch feels eps = road - hub.
+  patch [m]) and ``hub`` [m]; the patch feels eps = road - hub;
+- either case with ``fore_aft=True``: also ``hub-x``, the fore-aft hub displacement [m].
 
 Contributions: shell modes with structural loss factor (``structure.py``), the static
 correction as D, the hub inertia, the contact patch (``contact.py``), the air cavity and
@@ -77,7 +78,8 @@ class TireModel:
 
 
 def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
-                wheel_angle_rad: float = 0.0, prune: bool = True) -> TireModel:
+                wheel_angle_rad: float = 0.0, prune: bool = True,
+                fore_aft: bool = False) -> TireModel:
     """
     Assemble the coupled model.
 
@@ -93,6 +95,11 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         Drop the states that no input reaches or no output reads
         (:meth:`AssembledSystem.pruned`; the FRF is unchanged). False keeps every state,
         for responses at other points of the shell.
+    fore_aft : bool
+        Add the input ``hub-x``: fore-aft hub displacement [m]. It drives the
+        antisymmetric families (the fore-aft p = 1 cavity mode, the band's x translation
+        and wind-up), which the vertical inputs leave alone and pruning drops, so it is
+        off unless asked for: about twice the states.
 
     Returns
     -------
@@ -110,7 +117,7 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     structure, contact = _structure(tire, config.model,
                                     config.contact if case == 'deformed' else None)
     drive = 'force' if case == 'free' else 'road'
-    builder = Builder(input_names=(drive, 'hub'))
+    builder = Builder(input_names=(drive, 'hub') + (('hub-x',) if fore_aft else ()))
 
     # Structural block: mass-normalised dynamic coordinates, loss factor E(1 + i eta).
     n_s = structure.n_dynamic
@@ -124,21 +131,30 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     eta_out = tire.loss_factor if structure.basis.sliding else 0.0
     builder.add_output('structure', structure.dynamic_output(), loss_factor=eta_out)
 
-    gamma_z = structure.rigid_participation()[2]
+    gamma = structure.rigid_participation()
+    gamma_z = gamma[2]
     acc_loads = {'hub': -gamma_z}            # generalised force per unit hub acceleration
+    if fore_aft:
+        # Fore-aft hub motion x_h: the band is loaded by its inertia, -Gamma_x x_h''. The
+        # patch is held radially and frictionless on a flat road, which a horizontal
+        # shift maps onto itself: the prescribed displacement does not change, so x_h
+        # has no constraint mode and no static feed-through (longitudinal stiffness 0).
+        acc_loads['hub-x'] = -gamma[0]
+        builder.add_input('structure', 'hub-x',
+                          acceleration=structure.dynamic_load(-gamma[0]))
     if case == 'free':
         f = structure.point_force(config.excitation.axial_fraction * tire.width,
                                   np.deg2rad(config.excitation.angle_deg))
         builder.add_input('structure', drive, force=structure.dynamic_load(f))
         d_col = structure.residual_output(f)
-        builder.add_feedthrough(np.column_stack([d_col, np.zeros(6)]))
+        builder.add_feedthrough_columns({drive: d_col})
         preload = np.zeros(6)
     else:
         s_c = contact.unit_field                 # static-basis field per unit eps [m]
         # eps = road - hub: the constraint field moves with eps; its inertia loads the
         # held shell, its bead reaction is static feed-through.
         d_col = structure.output_basis @ s_c
-        builder.add_feedthrough(np.column_stack([d_col, -d_col]))
+        builder.add_feedthrough_columns({drive: d_col, 'hub': -d_col})
         acc_eps = -s_c                            # -M s_c per unit eps'' (M = I)
         builder.add_input('structure', drive,
                           acceleration=structure.dynamic_load(acc_eps))

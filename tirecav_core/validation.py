@@ -44,6 +44,30 @@ def cavity_peak(system, inp: str, f010_hz: float, span: float = 0.15,
     return float(res.x), float(-res.fun)
 
 
+def cavity_split(config: ModelConfig) -> Dict[str, float]:
+    """
+    Return the coupled p = 1 cavity peaks of the loaded tire and their split [Hz].
+
+    Vertical: the largest |F_z| per unit vertical hub displacement near f_010; fore-aft:
+    the largest |F_x| per unit fore-aft hub displacement (``hub-x``) there
+    (:func:`cavity_peak`, +-15 % of the rigid-wall f_010). The split is vertical minus
+    fore-aft: positive when the fore-aft peak lies below (Sakata 1990 via the seed,
+    ch. 1; Choi and Bolton, INTER-NOISE 2020).
+
+    Returns
+    -------
+    dict
+        ``cavity_peak_vertical_hz``, ``cavity_peak_fore_aft_hz``, ``cavity_split_hz``.
+
+    """
+    model = build_model(config, 'deformed', fore_aft=True)
+    f010 = float(model.cavity.freq_hz[1])
+    f_z, _ = cavity_peak(model.system, 'hub', f010, output='fz')
+    f_x, _ = cavity_peak(model.system, 'hub-x', f010, output='fx')
+    return {'cavity_peak_vertical_hz': f_z, 'cavity_peak_fore_aft_hz': f_x,
+            'cavity_split_hz': f_z - f_x}
+
+
 def local_maxima(freq_hz: NDArray, magnitude: NDArray):
     """Return the frequencies and values of the strict local maxima."""
     i = np.flatnonzero((magnitude[1:-1] > magnitude[:-2])

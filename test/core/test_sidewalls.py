@@ -163,3 +163,83 @@ def test_reciprocity_with_sidewalls():
     for i in range(3):
         mobility = 1j * 2 * np.pi * f * H[:, i, i]
         assert np.all(mobility.real >= -1e-9 * np.abs(mobility).max())
+
+
+def test_fore_aft_hub_of_the_free_tire_is_the_vertical_one_turned():
+    """Axisymmetry: F_x per x_hub equals F_z per z_hub at every frequency (free tire)."""
+    s = build_model(REAL, 'free', fore_aft=True).system
+    f = np.geomspace(1.0, 1000.0, 300)
+    H = s.frf(f, inputs=['hub', 'hub-x'])
+    Hz, Hx = H[:, 2, 0], H[:, 0, 1]
+    # a quarter turn maps the one onto the other: cos and sin families, same frequencies;
+    # 1e-9: round-off of the eigen-path
+    np.testing.assert_allclose(Hx, Hz, rtol=0, atol=1e-9 * np.abs(Hz).max())
+    # the vertical input drives no fore-aft force and the fore-aft none vertical
+    assert np.abs(H[:, 0, 0]).max() < 1e-9 * np.abs(Hz).max()
+    assert np.abs(H[:, 2, 1]).max() < 1e-9 * np.abs(Hz).max()
+
+
+def test_fore_aft_hub_rigid_body_and_momentum_balance():
+    """
+    Low frequency: F_x per x_hub is omega^2 times the band mass, less what the road holds.
+
+    In vacuo the band follows the rim rigidly below its ring modes. Free: F_x =
+    omega^2 m x_hub. Loaded: the band's momentum balance gives F_x = omega^2 m x_hub +
+    the road's x force on the band; the frictionless flat road holds no static x force
+    (a horizontal shift maps it onto itself: no feed-through), but the radial patch
+    pressure that holds the inertia load has an x component of order theta_p^2.
+    """
+    cfg = REAL.replace(cavity__enabled=False)
+    t = cfg.tire
+    m_band = t.density * t.thickness * 2 * np.pi * t.outer_radius * t.width
+    f = np.array([0.5])
+    w2 = (2 * np.pi * f) ** 2
+    free = build_model(cfg, 'free', fore_aft=True).system
+    Hf = free.frf(f, inputs=['hub-x'], outputs=['fx'])[0, 0, 0]
+    # dynamic correction (f / f_n)^2 with f_n ~ 55 Hz: 1e-4 at 0.5 Hz; x10
+    assert Hf.real / w2[0] == pytest.approx(m_band, rel=1e-3)
+    loaded = build_model(cfg, 'deformed', fore_aft=True)
+    assert np.all(loaded.system.D[:, loaded.system.input_names.index('hub-x')] == 0.0)
+    Hl = loaded.system.frf(f, inputs=['hub-x'], outputs=['fx'])[0, 0, 0]
+    # independent: the static contact reaction to the inertia load Gamma_x per unit
+    # omega^2 x_hub, with the static basis, resolved along x
+    from tirecav_core.contact import radial_force
+    st = loaded.structure
+    lam = st.contact_forces(st.rigid_participation()[0])
+    road_x = radial_force(st.patch, lam @ st.patch.basis)[0]
+    assert abs(road_x) < 0.05 * m_band           # theta_p^2 ~ 1e-2: a small share
+    assert Hl.real / w2[0] == pytest.approx(m_band + road_x, rel=1e-3)
+
+
+#: Every mode set of SMALL grown by half (the issue's convergence rule).
+GROWN = {'model.structure_fmax_hz': 1050.0, 'model.cavity_fmax_hz': 1050.0,
+         'model.residual_axial_order': 450, 'model.max_circ_order': 45,
+         'model.max_axial_order': 14, 'model.cavity_max_circ_order': 18,
+         'model.contact_points': 36}
+
+
+def test_coupled_cavity_split_converges():
+    """The split of the coupled peaks (F_z per z_hub, F_x per x_hub) as every set grows."""
+    from tirecav_core.validation import cavity_split
+    s0 = cavity_split(REAL)
+    s1 = cavity_split(REAL.with_values(GROWN))
+    # the peaks to 0.1 %, the issue's convergence rule being 1 % on a peak
+    for key in ('cavity_peak_vertical_hz', 'cavity_peak_fore_aft_hz'):
+        assert s1[key] == pytest.approx(s0[key], rel=1e-3)
+    # 3 %: the split is set by the flattened liner, whose patch is found by a corner
+    # condition on a truncated pressure basis (the stiffness converges to 2 %, above);
+    # measured 1.1 %
+    assert s1['cavity_split_hz'] == pytest.approx(s0['cavity_split_hz'], rel=0.03)
+
+
+def test_coupled_cavity_split_grows_with_load():
+    """Fore-aft below vertical, the split growing faster than the load (Sakata 1990)."""
+    from tirecav_core.validation import cavity_split
+    loads = (2000.0, 4000.0, 6000.0)
+    split = [cavity_split(REAL.with_values({'contact.static_load': W}))['cavity_split_hz']
+             for W in loads]
+    assert split[0] > 0.0
+    per_newton = np.array(split) / np.array(loads)
+    assert np.all(np.diff(per_newton) > 0.0)
+    # measured 2-14 Hz at rated load over many passenger tires (Choi and Bolton 2020)
+    assert 2.0 < split[1] < 14.0

@@ -57,6 +57,30 @@ def test_frf_csv_and_plot(tmp_path):
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
+#: Fewer modes, same code path (test/core/test_sidewalls.py SMALL).
+SMALL = ['-p', 'model.structure_fmax_hz:=700.0', '-p', 'model.cavity_fmax_hz:=700.0',
+         '-p', 'model.residual_axial_order:=300', '-p', 'model.max_circ_order:=30']
+
+
+def test_frf_fore_aft_hub_and_static_split():
+    """--input hub-x is the engine's fore-aft input; static --split reports its peak."""
+    data = json.loads(run('frf', '--case', 'deformed', '--input', 'hub-x', *SMALL,
+                          '--fmin', '100', '--fmax', '300', '--df', '50', '--json').stdout)
+    assert data['input'] == 'hub-x'
+    cfg = ModelConfig.default().with_values({
+        'model.structure_fmax_hz': 700.0, 'model.cavity_fmax_hz': 700.0,
+        'model.residual_axial_order': 300, 'model.max_circ_order': 30})
+    model = build_model(cfg, 'deformed', fore_aft=True)
+    H = model.system.frf(np.array(data['freq_hz']), inputs=['hub-x'])[:, :, 0]
+    got = np.array(data['fx'])
+    np.testing.assert_allclose(got[:, 0] + 1j * got[:, 1], H[:, 0], rtol=1e-9,
+                               atol=1e-9 * np.abs(H).max())
+    state = json.loads(run('static', *SMALL, '--split', '--json').stdout)
+    assert state['cavity_split_hz'] == pytest.approx(
+        state['cavity_peak_vertical_hz'] - state['cavity_peak_fore_aft_hz'], rel=1e-12)
+    assert state['cavity_peak_fore_aft_hz'] < state['cavity_peak_vertical_hz']
+
+
 def test_static_json():
     """Static contact figures as JSON."""
     seed = os.path.join(os.path.dirname(__file__), '..', '..', 'config',

@@ -10,7 +10,7 @@ from tirecav_core.model import build_model
 from tirecav_ros.cli.common import (add_config_args, complex_pairs, frequency_grid,
                                     load_config, pyplot, write_csv, write_json)
 
-UNITS = {'force': 'N', 'road': 'm', 'hub': 'm'}
+UNITS = {'force': 'N', 'road': 'm', 'hub': 'm', 'hub-x': 'm'}
 
 
 def register(subparsers) -> None:
@@ -18,8 +18,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser('frf', help='spindle wrench per unit input')
     add_config_args(p)
     p.add_argument('--case', choices=('free', 'deformed'), default='free')
-    p.add_argument('--input', choices=('force', 'road', 'hub'), default=None,
-                   help='input (default: force for free, road for deformed)')
+    p.add_argument('--input', choices=('force', 'road', 'hub', 'hub-x'), default=None,
+                   help='input (default: force for free, road for deformed); hub is the '
+                        'vertical hub displacement, hub-x the fore-aft one')
     p.add_argument('--no-cavity', action='store_true', help='in vacuo tire')
     p.add_argument('--fmin', type=float, default=1.0, metavar='HZ')
     p.add_argument('--fmax', type=float, default=400.0, metavar='HZ')
@@ -36,7 +37,7 @@ def compute(config, case: str, input_name, no_cavity: bool, freq_hz: np.ndarray)
     if no_cavity:
         config = config.replace(cavity__enabled=False)
     input_name = input_name or ('force' if case == 'free' else 'road')
-    model = build_model(config, case)
+    model = build_model(config, case, fore_aft=input_name == 'hub-x')
     if input_name not in model.system.input_names:
         raise ParameterError('--input', f'expected one of {list(model.system.input_names)} '
                              f'for --case {case}, got {input_name!r}')

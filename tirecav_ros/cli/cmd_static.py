@@ -12,6 +12,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser('static', help='patch angle, static wheel load, peak pressure')
     add_config_args(p)
     p.add_argument('--json', action='store_true', help='print JSON')
+    p.add_argument('--split', action='store_true',
+                   help='also the coupled p = 1 cavity peaks of the loaded tire (F_z per '
+                        'vertical, F_x per fore-aft hub displacement) and their split')
     p.set_defaults(func=run)
 
 
@@ -65,7 +68,11 @@ def _free_stiffness(config, contact) -> float:
 
 def run(args: argparse.Namespace) -> int:
     """Print the static contact state."""
-    state = static_state(load_config(args))
+    config = load_config(args)
+    state = static_state(config)
+    if args.split:
+        from tirecav_core.validation import cavity_split
+        state.update(cavity_split(config))
     if args.json:
         write_json(state)
         return 0
@@ -82,4 +89,8 @@ def run(args: argparse.Namespace) -> int:
     print(f'rolling radius         {state["rolling_radius_m"] * 1e3:10.1f} mm')
     print('preload (fx fy fz mx my mz) ' + ' '.join(
         f'{v:.4g}' for v in np.asarray(state['preload_wrench'])))
+    if args.split:
+        print(f'cavity peak vertical   {state["cavity_peak_vertical_hz"]:10.2f} Hz (F_z / z_hub)')
+        print(f'cavity peak fore-aft   {state["cavity_peak_fore_aft_hz"]:10.2f} Hz (F_x / x_hub)')
+        print(f'cavity split           {state["cavity_split_hz"]:10.2f} Hz')
     return 0
