@@ -192,14 +192,14 @@ class AssembledSystem:
             return out
         if method != 'eig':
             raise TirecavError(f"frf: method must be 'eig' or 'direct', got {method!r}")
-        lam, V_top, W = self._eig()
-        den = 1.0 / (1j * omega[:, None] - lam[None, :])              # (n_f, 2n)
+        den, V_top, W = self._resolvent(omega)                        # (n_f, n_modes)
         WB, WBacc = W @ B, W @ Bacc
         if not self.extra:
-            CV = Cx @ V_top                                             # (n_out, 2n)
+            CV = Cx @ V_top                                             # (n_out, n_modes)
             shape = (freq_hz.size, len(i_out), len(i_in))
-            R = (CV.T[:, :, None] * WB[:, None, :]).reshape(lam.size, -1)
-            Racc = (CV.T[:, :, None] * WBacc[:, None, :]).reshape(lam.size, -1)
+            n_modes = den.shape[1]
+            R = (CV.T[:, :, None] * WB[:, None, :]).reshape(n_modes, -1)
+            Racc = (CV.T[:, :, None] * WBacc[:, None, :]).reshape(n_modes, -1)
             out = (den @ R).reshape(shape)
             if np.any(Bacc):
                 out -= ((omega ** 2)[:, None] * (den @ Racc)).reshape(shape)
@@ -255,6 +255,39 @@ class AssembledSystem:
         left, right = readout @ V_top, W @ forces
         R = (left.T[:, :, None] * right[:, None, :]).reshape(lam.size, -1)
         return (den @ R).reshape(omega.size, left.shape[0], right.shape[1])
+
+    def _resolvent(self, omega: NDArray):
+        """
+        Return ``(den, V_top, W)`` with ``Z(omega)^-1 = V_top diag(den[k]) W`` at each omega.
+
+        Without viscous damping (C = 0) the dynamic stiffness is ``Kc - omega^2 M`` and
+        one eigen-decomposition of ``M^-1 Kc`` (n x n) gives
+        ``(Kc - omega^2 M)^-1 = V diag(1 / (mu - omega^2)) V^-1 M^-1`` (Lancaster,
+        *Lambda-Matrices and Vibrating Systems*, 1966, sec. 7.2: an undamped quadratic
+        pencil is linear in omega^2), a quarter of the size and about an eighth of the
+        cost of the first-order form; with C the first-order form (:meth:`_eig`).
+        """
+        if np.any(self.C):
+            lam, V_top, W = self._eig()
+            return 1.0 / (1j * omega[:, None] - lam[None, :]), V_top, W
+        mu, V, W = self._eig_pencil()
+        return 1.0 / (mu[None, :] - (omega ** 2)[:, None]), V, W
+
+    def _eig_pencil(self):
+        """Return (mu, V, W) with ``(Kc - omega^2 M)^-1 = V diag(1/(mu - omega^2)) W``."""
+        cached = self.__dict__.get('_pencil_cache')
+        if cached is not None:
+            return cached
+        m = np.abs(np.diag(self.M))
+        scale = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
+        Ms = scale[:, None] * self.M * scale[None, :]
+        Kc = scale[:, None] * (self.K + 1j * self.K_loss) * scale[None, :]
+        Minv = np.linalg.inv(Ms)
+        mu, V = np.linalg.eig(Minv @ Kc)
+        W = np.linalg.solve(V, Minv)
+        result = (mu, scale[:, None] * V, W * scale[None, :])
+        object.__setattr__(self, '_pencil_cache', result)
+        return result
 
     def _eig(self):
         """
