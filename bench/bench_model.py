@@ -46,10 +46,15 @@ def main() -> None:
         system = model.system
 
         def fresh_frf():
-            object.__setattr__(system, '_eig_cache', None)
-            system.__dict__.pop('_eig_cache', None)
+            for key in ('_eig_cache', '_pencil_cache'):
+                system.__dict__.pop(key, None)
             return system.frf(freq)
         t_frf, H = best(fresh_frf, repeat=3)
+
+        def first_order():
+            system.__dict__.pop('_eig_cache', None)
+            return system._eig()
+        t_first, _ = best(first_order, repeat=1)
         sub = freq[::40]
         t_direct, H_direct = best(lambda: system.frf(sub, method='direct'), repeat=1)
         per_point_direct = t_direct / sub.size
@@ -59,7 +64,8 @@ def main() -> None:
               f'4000-point FRF {t_frf:.3f} s incl. eigen-decomposition; dense solves '
               f'{per_point_direct * 4000:.2f} s for 4000 points '
               f'(x{per_point_direct * 4000 / t_frf:.1f}); '
-              f'max rel. difference {err:.1e}')
+              f'max rel. difference {err:.1e}; first-order eigen-decomposition alone '
+              f'{t_first:.3f} s')
 
 
 if __name__ == '__main__':
