@@ -90,8 +90,9 @@ class Patch:
         x_ref = 2.0 * self.x_nodes / (self.x_nodes[-1] + self.x_nodes[0]) - 1.0
         P_t = np.array([legendre.legval(t_ref, np.eye(n_th)[r]) for r in range(n_th)])
         P_x = np.array([legendre.legval(x_ref, np.eye(n_x)[s]) for s in range(n_x)])
-        keys, inv = np.unique(np.stack([modes.n, modes.family]), axis=1,
-                              return_inverse=True)
+        # (n, family) pairs as one integer, in the same (n, then family) order
+        code, inv = np.unique(2 * modes.n + modes.family, return_inverse=True)
+        keys = np.stack([code // 2, code % 2])
         nth = np.multiply.outer(self.theta_nodes, keys[0])
         ang = np.where(keys[1] == 1, np.sin(nth), np.cos(nth))          # (n_t, n_keys)
         circ = (P_t * self.theta_weights) @ ang                          # (n_th, n_keys)

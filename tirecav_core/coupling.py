@@ -280,8 +280,15 @@ def liner_displacement(structure: Structure, field: NDArray, x: NDArray,
     keep = np.flatnonzero(np.abs(field * b.W) > 1e-12 * np.max(np.abs(field * b.W)))
     sub = b.subset(keep)
     _, ax = sub.axial(x)                                     # (n_x, n_keep)
-    ang, _ = sub._angular(theta)                             # (n_th, n_keep)
-    return (ax * (field[keep] * sub.W)) @ ang.T              # (n_x, n_th)
+    # sum the axial factors of the modes that share (n, family) first: the angular
+    # factor cos(n th) or sin(n th) is then evaluated once per order, not per mode
+    key = 2 * sub.n + sub.family
+    orders, inverse = np.unique(key, return_inverse=True)
+    A = np.zeros((orders.size, x.size))
+    np.add.at(A, inverse, (ax * (field[keep] * sub.W)).T)
+    nth = np.multiply.outer(theta, orders // 2)
+    ang = np.where(orders % 2 == 1, np.sin(nth), np.cos(nth))   # (n_th, n_orders)
+    return A.T @ ang.T                                       # (n_x, n_th)
 
 
 def loaded_cavity(structure: Structure, cav: CavityModes, field: NDArray, rc2: float,
