@@ -4,7 +4,7 @@ The assembled second-order system: one set of matrices for every solver.
 Equations (time convention exp(+i omega t) for the frequency domain)::
 
     M x'' + C x' + (K + i K_loss) x = B u + B_acc u''
-    y = Cx x + D u
+    y = (Cx + i Cx_loss) x + D u
 
 ``x`` holds the structural modal coordinates, the acoustic modal pressures and the
 states of any control (secondary cavities), in that order; ``u`` the inputs (road
@@ -14,9 +14,13 @@ point, in the wheel frame (REP 103: x forward, y left along the spin axis, z up)
 
 ``K_loss`` is the hysteretic (loss-factor) part, exact in the frequency domain;
 :meth:`AssembledSystem.viscous_equivalent` maps it to modal viscous damping for the
-time domain. ``B_acc`` carries inertial loads of input accelerations (hub motion, the
-moving contact patch). ``D`` is the static (residual-flexibility) correction of the
-truncated modes.
+time domain. ``Cx_loss`` is the hysteretic part of an output that is a force carried by
+the lossy material (the sidewalls' reaction on the hub): with the complex modulus
+E (1 + i eta) that force is (1 + i eta) times its elastic part (Nashif, Jones and
+Henderson, *Vibration Damping*, 1985, ch. 3, the complex modulus); leaving it out makes
+the hub's driving point active (``docs/model.md`` 7). ``B_acc`` carries inertial loads
+of input accelerations (hub motion, the moving contact patch). ``D`` is the static
+(residual-flexibility) correction of the truncated modes.
 """
 
 from __future__ import annotations
@@ -95,6 +99,10 @@ class AssembledSystem:
         One label per state, e.g. ``s:cos:m1:n1:b0``, ``a:q0:p1:l0:cos``.
     input_names, output_names : tuple of str
         Names of the columns of B and of the rows of Cx.
+    Cx_loss : ndarray, shape (n_out, n), optional
+        Hysteretic part of the output (frequency domain: ``y = (Cx + i Cx_loss) x``):
+        the loss share of a force transmitted through the lossy material. None: zero.
+        Replace it with Cx when the outputs change (a displacement readout has none).
     extra : tuple of (P, Q, g)
         Frequency-dependent low-rank terms of the dynamic stiffness, exact in the
         frequency domain only: ``Z(omega) += g(omega) P @ Q`` with P (n, r), Q (r, n)
@@ -115,13 +123,17 @@ class AssembledSystem:
     input_names: Tuple[str, ...]
     output_names: Tuple[str, ...] = WRENCH
     extra: Tuple[Tuple[NDArray, NDArray, Callable[[float], complex]], ...] = ()
+    Cx_loss: Optional[NDArray] = None
 
     def __post_init__(self) -> None:
         n = self.M.shape[0]
         n_in = self.B.shape[1]
         n_out = self.Cx.shape[0]
+        if self.Cx_loss is None:
+            object.__setattr__(self, 'Cx_loss', np.zeros_like(self.Cx, dtype=float))
         shapes = {'M': (n, n), 'C': (n, n), 'K': (n, n), 'K_loss': (n, n),
-                  'B': (n, n_in), 'B_acc': (n, n_in), 'Cx': (n_out, n), 'D': (n_out, n_in)}
+                  'B': (n, n_in), 'B_acc': (n, n_in), 'Cx': (n_out, n), 'D': (n_out, n_in),
+                  'Cx_loss': (n_out, n)}
         for name, shape in shapes.items():
             actual = np.shape(getattr(self, name))
             if actual != shape:
@@ -167,7 +179,7 @@ class AssembledSystem:
         i_in = self._index(self.input_names, inputs)
         i_out = self._index(self.output_names, outputs)
         B, Bacc = self.B[:, i_in], self.B_acc[:, i_in]
-        Cx, D = self.Cx[i_out], self.D[np.ix_(i_out, i_in)]
+        Cx, D = self.output_matrix()[i_out], self.D[np.ix_(i_out, i_in)]
         omega = 2.0 * np.pi * freq_hz
         if method == 'direct':
             Kc = self.K + 1j * self.K_loss
@@ -180,14 +192,14 @@ class AssembledSystem:
             return out
         if method != 'eig':
             raise TirecavError(f"frf: method must be 'eig' or 'direct', got {method!r}")
-        lam, V_top, W = self._eig()
-        den = 1.0 / (1j * omega[:, None] - lam[None, :])              # (n_f, 2n)
+        den, V_top, W = self._resolvent(omega)                        # (n_f, n_modes)
         WB, WBacc = W @ B, W @ Bacc
         if not self.extra:
-            CV = Cx @ V_top                                             # (n_out, 2n)
+            CV = Cx @ V_top                                             # (n_out, n_modes)
             shape = (freq_hz.size, len(i_out), len(i_in))
-            R = (CV.T[:, :, None] * WB[:, None, :]).reshape(lam.size, -1)
-            Racc = (CV.T[:, :, None] * WBacc[:, None, :]).reshape(lam.size, -1)
+            n_modes = den.shape[1]
+            R = (CV.T[:, :, None] * WB[:, None, :]).reshape(n_modes, -1)
+            Racc = (CV.T[:, :, None] * WBacc[:, None, :]).reshape(n_modes, -1)
             out = (den @ R).reshape(shape)
             if np.any(Bacc):
                 out -= ((omega ** 2)[:, None] * (den @ Racc)).reshape(shape)
@@ -210,6 +222,12 @@ class AssembledSystem:
                 x = x - HP @ np.linalg.solve(eye + GQ @ HP, GQ @ x)
             out[k] = Cx @ x + D
         return out
+
+    def output_matrix(self) -> NDArray:
+        """Return the frequency-domain output matrix ``Cx + i Cx_loss`` (real if no loss)."""
+        if not np.any(self.Cx_loss):
+            return self.Cx
+        return self.Cx + 1j * self.Cx_loss
 
     def transfer(self, freq_hz: NDArray, forces: NDArray, readout: NDArray) -> NDArray:
         """
@@ -237,6 +255,39 @@ class AssembledSystem:
         left, right = readout @ V_top, W @ forces
         R = (left.T[:, :, None] * right[:, None, :]).reshape(lam.size, -1)
         return (den @ R).reshape(omega.size, left.shape[0], right.shape[1])
+
+    def _resolvent(self, omega: NDArray):
+        """
+        Return ``(den, V_top, W)`` with ``Z(omega)^-1 = V_top diag(den[k]) W`` at each omega.
+
+        Without viscous damping (C = 0) the dynamic stiffness is ``Kc - omega^2 M`` and
+        one eigen-decomposition of ``M^-1 Kc`` (n x n) gives
+        ``(Kc - omega^2 M)^-1 = V diag(1 / (mu - omega^2)) V^-1 M^-1`` (Lancaster,
+        *Lambda-Matrices and Vibrating Systems*, 1966, sec. 7.2: an undamped quadratic
+        pencil is linear in omega^2), a quarter of the size and about an eighth of the
+        cost of the first-order form; with C the first-order form (:meth:`_eig`).
+        """
+        if np.any(self.C):
+            lam, V_top, W = self._eig()
+            return 1.0 / (1j * omega[:, None] - lam[None, :]), V_top, W
+        mu, V, W = self._eig_pencil()
+        return 1.0 / (mu[None, :] - (omega ** 2)[:, None]), V, W
+
+    def _eig_pencil(self):
+        """Return (mu, V, W) with ``(Kc - omega^2 M)^-1 = V diag(1/(mu - omega^2)) W``."""
+        cached = self.__dict__.get('_pencil_cache')
+        if cached is not None:
+            return cached
+        m = np.abs(np.diag(self.M))
+        scale = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
+        Ms = scale[:, None] * self.M * scale[None, :]
+        Kc = scale[:, None] * (self.K + 1j * self.K_loss) * scale[None, :]
+        Minv = np.linalg.inv(Ms)
+        mu, V = np.linalg.eig(Minv @ Kc)
+        W = np.linalg.solve(V, Minv)
+        result = (mu, scale[:, None] * V, W * scale[None, :])
+        object.__setattr__(self, '_pencil_cache', result)
+        return result
 
     def _eig(self):
         """
@@ -313,15 +364,19 @@ class AssembledSystem:
         AssembledSystem
             ``K_loss`` zero, the damping in C. Off resonance the viscous form damps in
             proportion to omega / omega_k. Frequency-dependent terms (:attr:`extra`)
-            are dropped: the time domain uses the constant matrices.
+            are dropped: the time domain uses the constant matrices. So is the loss
+            share of the outputs (:attr:`Cx_loss`): the time-domain wrench is the elastic
+            part of the transmitted force, first order in the loss factor below the
+            structure's resonances (``docs/model.md`` 7).
 
         """
         if mapping not in ('coupled', 'uncoupled'):
             raise TirecavError(f"viscous_equivalent: mapping must be 'coupled' or "
                                f"'uncoupled', got {mapping!r}")
         zero = np.zeros_like(self.K_loss)
+        no_out = np.zeros_like(self.Cx)
         if not np.any(self.K_loss):
-            return replace(self, K_loss=zero, extra=())
+            return replace(self, K_loss=zero, extra=(), Cx_loss=no_out)
         if mapping == 'uncoupled':
             off = self.K_loss - np.diag(np.diag(self.K_loss))
             if np.any(off != 0.0):
@@ -335,7 +390,8 @@ class AssembledSystem:
                 raise TirecavError('viscous_equivalent: lossy coordinate without a '
                                    'positive stiffness and mass')
             c[mask] = kl[mask] / np.sqrt(k[mask] / m[mask])
-            return replace(self, C=self.C + np.diag(c), K_loss=zero, extra=())
+            return replace(self, C=self.C + np.diag(c), K_loss=zero, extra=(),
+                           Cx_loss=no_out)
         m = np.abs(np.diag(self.M))
         scale = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
         S = scale[:, None] * scale[None, :]
@@ -346,7 +402,7 @@ class AssembledSystem:
         Cm = E / np.sqrt(np.outer(w, w))       # e_jk / sqrt(omega_j omega_k)
         Cs = Ms @ V @ Cm @ Vinv
         C_add = Cs.real / S
-        return replace(self, C=self.C + C_add, K_loss=zero, extra=())
+        return replace(self, C=self.C + C_add, K_loss=zero, extra=(), Cx_loss=no_out)
 
     def pruned(self) -> 'AssembledSystem':
         """
@@ -366,7 +422,7 @@ class AssembledSystem:
         pattern = pattern | pattern.T
         _, comp = connected_components(csr_matrix(pattern), directed=False)
         driven = np.any(self.B != 0, axis=1) | np.any(self.B_acc != 0, axis=1)
-        read = np.any(self.Cx != 0, axis=0)
+        read = np.any(self.Cx != 0, axis=0) | np.any(self.Cx_loss != 0, axis=0)
         keep_comp = np.intersect1d(comp[driven], comp[read])
         keep = np.isin(comp, keep_comp)
         if np.all(keep):
@@ -376,8 +432,8 @@ class AssembledSystem:
         extra = tuple((P[idx], Q[:, idx], g) for P, Q, g in self.extra)
         return replace(self, M=self.M[sub], C=self.C[sub], K=self.K[sub],
                        K_loss=self.K_loss[sub], B=self.B[idx], B_acc=self.B_acc[idx],
-                       Cx=self.Cx[:, idx], state_labels=tuple(self.state_labels[i]
-                                                              for i in idx),
+                       Cx=self.Cx[:, idx], Cx_loss=self.Cx_loss[:, idx],
+                       state_labels=tuple(self.state_labels[i] for i in idx),
                        extra=extra)
 
     def select_inputs(self, names: Sequence[str]) -> 'AssembledSystem':
@@ -415,7 +471,7 @@ class Builder:
     _diag: List[Tuple[NDArray, NDArray, NDArray, NDArray]] = field(default_factory=list)
     _terms: List[Tuple[str, str, str, NDArray]] = field(default_factory=list)
     _inputs: List[Tuple[str, str, NDArray, NDArray]] = field(default_factory=list)
-    _outputs: List[Tuple[str, NDArray]] = field(default_factory=list)
+    _outputs: List[Tuple[str, NDArray, float]] = field(default_factory=list)
     _feedthrough: List[NDArray] = field(default_factory=list)
     _extra: List[Tuple[str, NDArray, str, NDArray, Callable[[float], complex]]] = field(
         default_factory=list)
@@ -459,13 +515,25 @@ class Builder:
                              z if acceleration is None
                              else np.asarray(acceleration, float).reshape(n)))
 
-    def add_output(self, block: str, matrix: NDArray) -> None:
-        """Add ``matrix`` (n_out, block size) to the output matrix Cx."""
-        self._outputs.append((block, np.asarray(matrix, dtype=float)))
+    def add_output(self, block: str, matrix: NDArray, loss_factor: float = 0.0) -> None:
+        """
+        Add ``matrix`` (n_out, block size) to the output matrix Cx.
+
+        ``loss_factor`` eta adds ``eta * matrix`` to Cx_loss: the output is the elastic
+        part of a force carried by material of complex modulus E (1 + i eta).
+        """
+        self._outputs.append((block, np.asarray(matrix, dtype=float), float(loss_factor)))
 
     def add_feedthrough(self, matrix: NDArray) -> None:
         """Add ``matrix`` (n_out, n_in) to D."""
         self._feedthrough.append(np.asarray(matrix, dtype=float))
+
+    def add_feedthrough_columns(self, columns: Dict[str, NDArray]) -> None:
+        """Add output columns (n_out,) per named input to D; other inputs get none."""
+        D = np.zeros((len(self.output_names), len(self.input_names)))
+        for name, col in columns.items():
+            D[:, self.input_names.index(name)] += np.asarray(col, dtype=float)
+        self._feedthrough.append(D)
 
     def add_frequency_term(self, rows: str, P: NDArray, cols: str, Q: NDArray,
                            g: Callable[[float], complex]) -> None:
@@ -496,8 +564,10 @@ class Builder:
             B[self._blocks[block], j] += force
             B_acc[self._blocks[block], j] += acc
         Cx = np.zeros((n_out, n))
-        for block, matrix in self._outputs:
+        Cx_loss = np.zeros((n_out, n))
+        for block, matrix, eta in self._outputs:
             Cx[:, self._blocks[block]] += matrix
+            Cx_loss[:, self._blocks[block]] += eta * matrix
         D = np.zeros((n_out, n_in))
         for matrix in self._feedthrough:
             D += matrix
@@ -512,4 +582,5 @@ class Builder:
                                B=B, B_acc=B_acc, Cx=Cx, D=D,
                                state_labels=tuple(self._labels),
                                input_names=tuple(self.input_names),
-                               output_names=tuple(self.output_names), extra=tuple(extra))
+                               output_names=tuple(self.output_names), extra=tuple(extra),
+                               Cx_loss=Cx_loss)

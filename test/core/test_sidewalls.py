@@ -117,13 +117,129 @@ def test_loaded_cavity_splits_fore_aft_below_vertical():
     assert splits[0] < splits[1] < splits[2]
 
 
-@pytest.mark.parametrize('case', ['free'])
+@pytest.mark.parametrize('case', ['free', 'deformed'])
 def test_passivity_with_sidewalls(case):
-    """The hub's driving point with sidewalls absorbs power at every frequency."""
-    m = build_model(REAL, case)
-    s = m.system
-    f = np.linspace(5.0, 400.0, 80)
+    """The hub's driving point, free and loaded, absorbs power from 1 Hz to 1 kHz."""
+    s = build_model(REAL, case).system
+    f = np.geomspace(1.0, 1000.0, 400)
     H = s.frf(f, inputs=['hub'], outputs=['fz'])[:, 0, 0]
-    # the tire's force on the hub per unit hub displacement: power into the tire
-    # Re(-i w H* ...) >= 0 means Im(H) <= 0 (a passive dynamic stiffness -H)
+    # H is the tire's force on the hub per unit hub displacement; the power the hub puts
+    # in is -omega Im(H) |z|^2 / 2 >= 0, so Im(H) <= 0. Bound: round-off of the eigen-path
+    # (~1e-12 of max |H|, x1000); the missing loss share of the sidewall force gave
+    # Im(H) = +4e-4 |H| at 5 Hz on the loaded tire.
     assert np.all(H.imag <= 1e-9 * np.abs(H).max())
+    if case == 'free':
+        # Below the ring modes the band follows the rim rigidly and its supports hardly
+        # deform: a base-driven mass on a spring k (1 + i eta) transmits
+        # Im/Re = -eta (f/f_n)^2 (1e-5 at 1 Hz, f_n = 54 Hz), not -eta (the elastic part
+        # alone). eta / 10 separates the two by a factor of 300.
+        assert abs(H[0].imag / H[0].real) < 0.1 * REAL.tire.loss_factor
+
+
+def _point_columns(model, points):
+    """Generalised-force columns of unit radial point forces at (x, theta), all states."""
+    st = model.structure
+    cols = np.zeros((model.system.n_states, len(points)))
+    for j, (x, th) in enumerate(points):
+        cols[:st.n_dynamic, j] = st.dynamic_load(st.point_force(x, th))
+    return cols
+
+
+def test_reciprocity_with_sidewalls():
+    """Free tire with sidewalls and gas: w_1 / F_2 = w_2 / F_1 (Maxwell-Betti), 1-1000 Hz."""
+    model = build_model(REAL, 'free', prune=False)
+    L = REAL.tire.width
+    F = _point_columns(model, [(0.5 * L, np.pi / 2), (0.3 * L, 2.0), (0.7 * L, 0.4)])
+    f = np.linspace(1.0, 1000.0, 600)
+    H = model.system.transfer(f, F, F.T)
+    scale = np.abs(H).max()
+    # The coupled system is unsymmetric (M has S^T below, K has -S above) but its
+    # transfer is reciprocal; a sign or factor slip in a sidewall, prestress or gas term
+    # shows at its own size. 1e-9: round-off amplified by the eigenvector basis.
+    for i in range(3):
+        for j in range(i):
+            np.testing.assert_allclose(H[:, i, j] / scale, H[:, j, i] / scale, atol=1e-9)
+    # and the driving points absorb power: Re of the mobility i omega H_ii >= 0
+    for i in range(3):
+        mobility = 1j * 2 * np.pi * f * H[:, i, i]
+        assert np.all(mobility.real >= -1e-9 * np.abs(mobility).max())
+
+
+def test_fore_aft_hub_of_the_free_tire_is_the_vertical_one_turned():
+    """Axisymmetry: F_x per x_hub equals F_z per z_hub at every frequency (free tire)."""
+    s = build_model(REAL, 'free', fore_aft=True).system
+    f = np.geomspace(1.0, 1000.0, 300)
+    H = s.frf(f, inputs=['hub', 'hub-x'])
+    Hz, Hx = H[:, 2, 0], H[:, 0, 1]
+    # a quarter turn maps the one onto the other: cos and sin families, same frequencies;
+    # 1e-9: round-off of the eigen-path
+    np.testing.assert_allclose(Hx, Hz, rtol=0, atol=1e-9 * np.abs(Hz).max())
+    # the vertical input drives no fore-aft force and the fore-aft none vertical
+    assert np.abs(H[:, 0, 0]).max() < 1e-9 * np.abs(Hz).max()
+    assert np.abs(H[:, 2, 1]).max() < 1e-9 * np.abs(Hz).max()
+
+
+def test_fore_aft_hub_rigid_body_and_momentum_balance():
+    """
+    Low frequency: F_x per x_hub is omega^2 times the band mass, less what the road holds.
+
+    In vacuo the band follows the rim rigidly below its ring modes. Free: F_x =
+    omega^2 m x_hub. Loaded: the band's momentum balance gives F_x = omega^2 m x_hub +
+    the road's x force on the band; the frictionless flat road holds no static x force
+    (a horizontal shift maps it onto itself: no feed-through), but the radial patch
+    pressure that holds the inertia load has an x component of order theta_p^2.
+    """
+    cfg = REAL.replace(cavity__enabled=False)
+    t = cfg.tire
+    m_band = t.density * t.thickness * 2 * np.pi * t.outer_radius * t.width
+    f = np.array([0.5])
+    w2 = (2 * np.pi * f) ** 2
+    free = build_model(cfg, 'free', fore_aft=True).system
+    Hf = free.frf(f, inputs=['hub-x'], outputs=['fx'])[0, 0, 0]
+    # dynamic correction (f / f_n)^2 with f_n ~ 55 Hz: 1e-4 at 0.5 Hz; x10
+    assert Hf.real / w2[0] == pytest.approx(m_band, rel=1e-3)
+    loaded = build_model(cfg, 'deformed', fore_aft=True)
+    assert np.all(loaded.system.D[:, loaded.system.input_names.index('hub-x')] == 0.0)
+    Hl = loaded.system.frf(f, inputs=['hub-x'], outputs=['fx'])[0, 0, 0]
+    # independent: the static contact reaction to the inertia load Gamma_x per unit
+    # omega^2 x_hub, with the static basis, resolved along x
+    from tirecav_core.contact import radial_force
+    st = loaded.structure
+    lam = st.contact_forces(st.rigid_participation()[0])
+    road_x = radial_force(st.patch, lam @ st.patch.basis)[0]
+    assert abs(road_x) < 0.05 * m_band           # theta_p^2 ~ 1e-2: a small share
+    assert Hl.real / w2[0] == pytest.approx(m_band + road_x, rel=1e-3)
+
+
+#: Every mode set of SMALL grown by half (the issue's convergence rule).
+GROWN = {'model.structure_fmax_hz': 1050.0, 'model.cavity_fmax_hz': 1050.0,
+         'model.residual_axial_order': 450, 'model.max_circ_order': 45,
+         'model.max_axial_order': 14, 'model.cavity_max_circ_order': 18,
+         'model.contact_points': 36}
+
+
+def test_coupled_cavity_split_converges():
+    """The split of the coupled peaks (F_z per z_hub, F_x per x_hub) as every set grows."""
+    from tirecav_core.validation import cavity_split
+    s0 = cavity_split(REAL)
+    s1 = cavity_split(REAL.with_values(GROWN))
+    # the peaks to 0.1 %, the issue's convergence rule being 1 % on a peak
+    for key in ('cavity_peak_vertical_hz', 'cavity_peak_fore_aft_hz'):
+        assert s1[key] == pytest.approx(s0[key], rel=1e-3)
+    # 3 %: the split is set by the flattened liner, whose patch is found by a corner
+    # condition on a truncated pressure basis (the stiffness converges to 2 %, above);
+    # measured 1.1 %
+    assert s1['cavity_split_hz'] == pytest.approx(s0['cavity_split_hz'], rel=0.03)
+
+
+def test_coupled_cavity_split_grows_with_load():
+    """Fore-aft below vertical, the split growing faster than the load (Sakata 1990)."""
+    from tirecav_core.validation import cavity_split
+    loads = (2000.0, 4000.0, 6000.0)
+    split = [cavity_split(REAL.with_values({'contact.static_load': W}))['cavity_split_hz']
+             for W in loads]
+    assert split[0] > 0.0
+    per_newton = np.array(split) / np.array(loads)
+    assert np.all(np.diff(per_newton) > 0.0)
+    # measured 2-14 Hz at rated load over many passenger tires (Choi and Bolton 2020)
+    assert 2.0 < split[1] < 14.0

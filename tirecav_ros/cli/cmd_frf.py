@@ -33,7 +33,8 @@ def register(subparsers) -> None:
     add_config_args(p)
     p.add_argument('--case', choices=('free', 'deformed'), default='free')
     p.add_argument('--input', default=None, metavar='NAME[,NAME]',
-                   help='input: force, road, hub, a comma-separated list or all '
+                   help='input: force, road, hub (vertical hub displacement), hub-x '
+                   '(fore-aft hub displacement), a comma-separated list or all '
                    '(default: force for free, road for deformed)')
     p.add_argument('--no-cavity', action='store_true', help='in vacuo tire')
     p.add_argument('--fmin', type=float, default=None, metavar='HZ',
@@ -67,10 +68,12 @@ def compute_inputs(config, case: str, input_text, no_cavity: bool, freq_hz: np.n
     """Return (input names, FRF array (n_f, 6, n_in)) for the configuration."""
     if no_cavity:
         config = config.replace(cavity__enabled=False)
-    model = build_model(config, case)
-    have = list(model.system.input_names)
     text = input_text or ('force' if case == 'free' else 'road')
-    names = have if text == 'all' else [t.strip() for t in text.split(',')]
+    asked = [t.strip() for t in text.split(',')]
+    # the fore-aft hub input keeps the antisymmetric family, so it is built only on request
+    model = build_model(config, case, fore_aft='hub-x' in asked or text == 'all')
+    have = list(model.system.input_names)
+    names = have if text == 'all' else asked
     for name in names:
         if name not in have:
             raise ParameterError('--input', f'expected one of {have} or all for --case '

@@ -5,8 +5,9 @@ UFF dataset 58 ("function at nodal DOF") is the exchange format of modal and NVH
 :func:`write_uff` writes one record per output channel and input through ``pyuff``:
 function type 4 (frequency response function), response node 1 (the spindle point) in
 directions 1-6 (x, y, z, rotation about x, y, z of the wheel frame), reference node
-:data:`REFERENCE_NODES` of the input in direction 3 (z: the vertical road, hub and the
-radial point force), complex double ordinates. The units are carried both as labels
+:data:`REFERENCE_NODES` of the input in direction :data:`REFERENCE_DIRS` (3, z: the
+vertical road, hub and the radial point force; 1, x: the fore-aft hub), complex double
+ordinates. The units are carried both as labels
 (``N``, ``N m``; ``N``, ``m``; ``Hz``) and as the dataset's specific data types and unit
 exponents (record 8 to 10: reaction force over excitation force or displacement, length
 exponent 1 for the moments).
@@ -29,9 +30,11 @@ from tirecav_core.errors import InputError
 from tirecav_ros.cli.common import ensure_parent
 
 #: Unit of each input of the model.
-INPUT_UNITS = {'force': 'N', 'road': 'm', 'hub': 'm'}
+INPUT_UNITS = {'force': 'N', 'road': 'm', 'hub': 'm', 'hub-x': 'm'}
 #: Reference node of each input in the UFF records.
-REFERENCE_NODES = {'force': 2, 'road': 3, 'hub': 4}
+REFERENCE_NODES = {'force': 2, 'road': 3, 'hub': 4, 'hub-x': 4}
+#: Direction of each input in the UFF records (1 = x, 3 = z of the wheel frame).
+REFERENCE_DIRS = {'force': 3, 'road': 3, 'hub': 3, 'hub-x': 1}
 #: Response node of the spindle point in the UFF records.
 SPINDLE_NODE = 1
 #: UFF specific data types (dataset 58, records 8-10).
@@ -97,7 +100,7 @@ def write_uff(path: str, freq_hz: np.ndarray, H: np.ndarray, inputs: Sequence[st
                     id4='NONE', id5='NONE', func_type=UFF_FRF, ver_num=0,
                     load_case_id=0, rsp_ent_name='spindle', rsp_node=SPINDLE_NODE,
                     rsp_dir=i + 1, ref_ent_name=name, ref_node=REFERENCE_NODES[name],
-                    ref_dir=3, abscissa_spacing=1 if even else 0,
+                    ref_dir=REFERENCE_DIRS[name], abscissa_spacing=1 if even else 0,
                     abscissa_spec_data_type=UFF_FREQUENCY, abscissa_axis_units_lab='Hz',
                     ordinate_spec_data_type=UFF_REACTION_FORCE,
                     ordinate_len_unit_exp=0 if i < 3 else 1, ordinate_force_unit_exp=1,
