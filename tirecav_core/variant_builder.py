@@ -25,8 +25,11 @@ from typing import Deque
 from tirecav_core.parameters import ModelConfig
 from tirecav_core.variants import VariantFactory, VariantKey, VariantStore
 
-#: Threads that build at once (this machine class has two cores).
-WORKERS = 2
+#: Threads that build at once. One: with two, a grid angle could be decomposed before
+#: its mirror partner was built instead of reflected from it, so which way a variant is
+#: made (and its last digits, ~1e-9 of the FRF on the real tire) would depend on timing.
+#: Several builders of one store (the wheels of a car) still build in parallel.
+WORKERS = 1
 
 
 def main() -> int:
@@ -107,9 +110,7 @@ def main() -> int:
                 return False
         return True
 
-    # Two workers: the eigen-decompositions release the interpreter lock, so on an idle
-    # second core the grid fills twice as fast; at the lowest priority they only take
-    # what the stream leaves.
+    # At the lowest priority the workers only take what the stream leaves.
     workers = [threading.Thread(target=work, daemon=True) for _ in range(WORKERS)]
     for w in workers:
         w.start()
