@@ -353,8 +353,8 @@ class Simulator:
             index = factory.angle_index(wheel_angle)
             keys.sort(key=lambda k: abs(math.remainder(
                 (k.angle_index - index) * self.angle_step_rad, 2.0 * math.pi)))
-            return _first_of(factory.request(keys))
-        return _first_of(factory.request([factory.key(combo, wheel_angle)]))
+            return _first_of(factory.request(keys, first=True))
+        return _first_of(factory.request([factory.key(combo, wheel_angle)], first=True))
 
     def _angle_index(self, angle_rad: float) -> int:
         """Return the nearest grid index of a wheel angle [rad]."""

@@ -3,7 +3,7 @@ The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder=
 
 ``python -m tirecav_core.variant_builder`` reads JSON lines on standard input: first
 ``{"config": values, "case": case, "store": root}``, then any number of ``{"keys":
-[key, ...]}``; it builds each key into the store and answers ``{"done": key}`` or
+[key, ...]}`` (or ``{"first": [...]}``: those before everything queued); it builds each key into the store and answers ``{"done": key}`` or
 ``{"error": key, "message": text}`` on standard output, one line each, in the order it
 finishes them, on :data:`WORKERS` threads. It runs at the lowest CPU priority. A key
 that another process is building (its store lock is taken) is put back at the end of
@@ -36,7 +36,9 @@ def main() -> int:
     """Run the builder loop (see the module docstring); return the exit status."""
     try:
         os.nice(19)
-    except OSError:
+        # only when a core would otherwise idle (Linux), below any nice level
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (OSError, AttributeError):
         pass
     # Ctrl-C in a terminal reaches the whole process group: the node shuts down and
     # closes our standard input, which ends this process; no traceback of our own.
@@ -55,11 +57,19 @@ def main() -> int:
     def read() -> None:
         for line in stdin:
             try:
-                keys = [VariantKey.from_json(k) for k in json.loads(line)['keys']]
+                message = json.loads(line)
+                first = 'first' in message
+                keys = [VariantKey.from_json(k) for k in message['first' if first else 'keys']]
             except (ValueError, KeyError, TypeError):
                 continue
             with ready:
-                queue.extend(keys)
+                if first:               # a control switch waits for these: before the rest
+                    for key in reversed(keys):
+                        if key in queue:
+                            queue.remove(key)
+                        queue.appendleft(key)
+                else:
+                    queue.extend(keys)
                 ready.notify_all()
         with ready:
             closed[0] = True
@@ -90,7 +100,14 @@ def main() -> int:
 
     def answer(key: VariantKey, wait: bool) -> bool:
         try:
-            variant = factory.get(key) if wait else factory.try_get(key)
+            if factory.store.contains(factory.scope, key):
+                variant = factory.get(key)
+            else:
+                # one build at a time per store and machine: the builders of the four
+                # wheels take turns instead of four eigen-decompositions at once
+                # thrashing the caches the streams run in
+                with factory.store.build_turn():
+                    variant = factory.get(key) if wait else factory.try_get(key)
         except Exception as exc:        # report and go on with the rest of the queue
             line = {'error': key.to_json(), 'message': f'{type(exc).__name__}: {exc}'}
         else:

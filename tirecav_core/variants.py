@@ -284,6 +284,12 @@ class VariantStore:
             if os.path.isdir(tmp):
                 shutil.rmtree(tmp, ignore_errors=True)
 
+    def build_turn(self) -> '_FileLock':
+        """Return the store-wide building lock, taken (one build at a time, all processes)."""
+        lock = _FileLock(os.path.join(self.root, '.building.lock'))
+        lock.acquire(True)
+        return lock
+
     def lock(self, scope: str, key: VariantKey, blocking: bool = True) -> Optional['_FileLock']:
         """
         Take the building lock of ``key``; return it (a context manager) or None.
@@ -538,9 +544,12 @@ class VariantFactory:
             for future in [pool.submit(self.get, key) for key in rest]:
                 future.result()
 
-    def request(self, keys: Iterable[VariantKey]) -> List[Future]:
+    def request(self, keys: Iterable[VariantKey], first: bool = False) -> List[Future]:
         """
         Build ``keys`` in the background, in the order given; return one future per key.
+
+        With ``first``, the keys go before everything queued so far (a control switch
+        waiting for them), those queued already included.
 
         A key built already gets a finished future; a key requested before gets the
         same future as then. A future's result is the :class:`Variant`; a build that
@@ -548,9 +557,14 @@ class VariantFactory:
         :attr:`background_errors`.
         """
         out, new = [], []
+        keys = list(keys)
         with self._lock:
             if self._closed:
                 raise VariantBuildError('variant factory closed')
+            if first:
+                for key in reversed(keys):
+                    if key in self._queue:
+                        self._queue.remove(key)
             for key in keys:
                 future = self._futures.get(key)
                 if future is None:
@@ -562,8 +576,15 @@ class VariantFactory:
                         new.append(key)
                         self._queue.append(key)
                 out.append(future)
-        if new:
-            self._start()
+            if first:
+                pending = [k for k in keys if not self._futures[k].done()]
+                for key in reversed(pending):
+                    if key in self._queue:
+                        self._queue.remove(key)
+                    self._queue.appendleft(key)
+        if new or first:
+            self._start(first=[k for k in keys if not self._futures[k].done()] if first
+                        else ())
         return out
 
     def pending(self) -> int:
@@ -686,16 +707,18 @@ class VariantFactory:
             return None
         return mirror_modal(source.modal, *found, model.system.state_labels)
 
-    def _start(self) -> None:
-        """Make sure the background builder is running."""
+    def _start(self, first=()) -> None:
+        """Make sure the background builder is running (``first``: put those keys first)."""
         if self._builder_kind == 'process':
             with self._lock:
                 process = self._process
                 if process is None or not process.alive:
                     process = self._process = _BuilderProcess(self)
-                keys = list(self._queue)
+                keys = [k for k in self._queue if k not in first]
                 self._queue.clear()
             process.submit(keys)
+            if first:
+                process.submit(list(first), first=True)
             return
         with self._lock:
             if self._thread is not None:
@@ -764,12 +787,12 @@ class _BuilderProcess:
             except (BrokenPipeError, OSError, ValueError):
                 pass            # the listener reports the process's end
 
-    def submit(self, keys: List[VariantKey]) -> None:
+    def submit(self, keys: List[VariantKey], first: bool = False) -> None:
         if not keys:
             return
         with self._io_lock:
             self._sent.extend(keys)
-        self._write({'keys': [k.to_json() for k in keys]})
+        self._write({'first' if first else 'keys': [k.to_json() for k in keys]})
 
     def _listen(self) -> None:
         factory = self._factory

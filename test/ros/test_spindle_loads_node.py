@@ -701,8 +701,10 @@ def test_hub_displacement_is_used_and_rigid_translation_gives_no_force(ros, smal
     solution (tolerance 1e-9 relative: the same static solve to round-off). After
     hub_displacement = 1 mm arrives, a sample after a gap longer than max_gap_s restarts
     at equilibrium of road = hub = 1 mm: a rigid translation of tire and road compresses
-    nothing (eps = 0) and accelerates nothing, so the wrench is zero; tolerance 1e-9 of
-    the road-only force (round-off of the static solve).
+    nothing (eps = 0) and accelerates nothing, so the wrench is zero. The assembled
+    static solve cancels exactly; the node's modal form cancels to the accuracy of its
+    eigenvector basis, eps ||V|| ||W|| of the road-only force (first-order perturbation
+    of the modal transform; measured 1.1e-9 on the real tire, within the bound).
     """
     node = in_process_node(ros, params=[small_params])
     wheel = ros.wheel('')
@@ -715,5 +717,7 @@ def test_hub_displacement_is_used_and_rigid_translation_gives_no_force(ros, smal
     ros.spin_until(lambda: node.side_counts['hub_messages'] == 1, TIMEOUT_S, 'the hub')
     out = wheel.stream([T0_NS + 200_000_000], [1e-3])                 # gap: 199 ms
     w = cv.msg_to_wrench(out[0])
+    modal = node._sim.variant.modal
+    bound = np.finfo(float).eps * np.linalg.norm(modal.V, 2) * np.linalg.norm(modal.W, 2)
     # forces [N] against the static force; moments [N m] against it times 1 m
-    assert np.all(np.abs(w) <= 1e-9 * abs(static)), w
+    assert np.all(np.abs(w) <= bound * abs(static)), (w, bound)

@@ -34,7 +34,8 @@ def register(subparsers) -> None:
     p.add_argument('--case', choices=('free', 'deformed'), default='free')
     p.add_argument('--input', default=None, metavar='NAME[,NAME]',
                    help='input: force, road, hub (vertical hub displacement), hub-x '
-                   '(fore-aft hub displacement), a comma-separated list or all '
+                   '(fore-aft hub displacement), a comma-separated list or all (every '
+                   'input but hub-x, which is built only when named)'
                    '(default: force for free, road for deformed)')
     p.add_argument('--no-cavity', action='store_true', help='in vacuo tire')
     p.add_argument('--fmin', type=float, default=None, metavar='HZ',
@@ -71,7 +72,7 @@ def compute_inputs(config, case: str, input_text, no_cavity: bool, freq_hz: np.n
     text = input_text or ('force' if case == 'free' else 'road')
     asked = [t.strip() for t in text.split(',')]
     # the fore-aft hub input keeps the antisymmetric family, so it is built only on request
-    model = build_model(config, case, fore_aft='hub-x' in asked or text == 'all')
+    model = build_model(config, case, fore_aft='hub-x' in asked)
     have = list(model.system.input_names)
     names = have if text == 'all' else asked
     for name in names:
