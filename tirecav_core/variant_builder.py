@@ -3,13 +3,14 @@ The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder=
 
 ``python -m tirecav_core.variant_builder`` reads JSON lines on standard input: first
 ``{"config": values, "case": case, "store": root}``, then any number of ``{"keys":
-[key, ...]}`` (or ``{"first": [...]}``: those before everything queued); it builds each key into the store and answers ``{"done": key}`` or
-``{"error": key, "message": text}`` on standard output, one line each, in the order it
-finishes them, on :data:`WORKERS` threads. It runs at the lowest CPU priority. A key
-that another process is building (its store lock is taken) is put back at the end of
-the queue, so several builders of one configuration (the four wheels of a car) share
-the work instead of waiting for each other; the last keys are waited for. It ends when
-its standard input closes (the factory closed, or the process that started it ended).
+[key, ...]}`` (or ``{"first": [key, ...]}``: those before everything queued); it builds
+each key into the store and answers ``{"done": key}`` or ``{"error": key, "message":
+text}`` on standard output, one line each, in the order it finishes them, on
+:data:`WORKERS` threads. It runs only on idle CPU (SCHED_IDLE, nice 19), and builds of
+one store take turns across processes (:meth:`VariantStore.build_turn`). A key that
+another process is building (its store lock is taken) is put back at the end of the
+queue; the last keys are waited for. It ends when its standard input closes (the
+factory closed, or the process that started it ended).
 """
 
 from __future__ import annotations
