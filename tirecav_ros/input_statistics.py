@@ -85,12 +85,6 @@ class InputStatistics:
         self._step_count = 0
         self._step_max_ns = 0
 
-    # Kept under its earlier name: the diagnostics key ``suspected_drops`` reads it.
-    @property
-    def suspected_drops(self) -> int:
-        """Return :attr:`missing_samples` (samples inferred missing from the stamps)."""
-        return self.missing_samples
-
     @property
     def taken(self) -> int:
         """Return the number of samples integrated (statuses other than rejected)."""
@@ -105,9 +99,6 @@ class InputStatistics:
     def period_s(self) -> float:
         """Return the estimated input period [s] (nan before enough samples)."""
         return math.nan if self._period_ns is None else self._period_ns / conversions.NS_PER_S
-
-    # The diagnostics key ``median_interval_s`` reads it.
-    median_interval_s = period_s
 
     def record(self, stamp_ns: int, status: str, step_ns: int, message: str = '') -> None:
         """
@@ -151,9 +142,6 @@ class InputStatistics:
         self.received += 1
         self.counts[status.value] += 1
         self.last_rejection = f'{status}: {reason}'
-
-    # The earlier name of :meth:`record_rejected`.
-    record_malformed = record_rejected
 
     def take_new_events(self) -> List[Tuple[int, int, int]]:
         """Return the missing-sample events found since the last call (for the log)."""

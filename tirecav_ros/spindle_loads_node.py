@@ -58,7 +58,7 @@ from sensor_msgs.msg import JointState
 
 from tirecav_core.errors import InputError, ParameterError, TirecavError
 from tirecav_core.parameters import ModelConfig, NODE_NAME, REGISTRY, spec
-from tirecav_core.status import ALL_STATUSES, REJECTED as REJECTED_STATUSES, Status
+from tirecav_core.status import REJECTED as REJECTED_STATUSES, Status
 from tirecav_core.variants import default_store_root, VariantFactory, VariantStore
 from tirecav_ros import conversions
 from tirecav_ros.input_statistics import InputStatistics
@@ -70,8 +70,6 @@ from tirecav_ros.qos import (DIAGNOSTICS_QOS, OVERRIDES, PRELOAD_QOS, STREAM_QOS
                              stream_qos)
 from tirecav_ros.road_loop import ROAD_WAIT_NS, RoadLoop, RoadLoopGroup  # noqa: F401
 
-#: Every status a ``road_height`` message is counted under (``status.<status>``).
-INPUT_STATUSES = tuple(s.value for s in ALL_STATUSES)
 #: Statuses whose sample is not integrated and yields no wrench.
 REJECTED = tuple(s.value for s in REJECTED_STATUSES)
 #: A ``road_height`` message whose bytes are not a PointStamped.

@@ -16,7 +16,7 @@ import argparse
 import sys
 
 from tirecav_core.errors import ParameterError
-from tirecav_ros.cli.common import add_config_args, load_config
+from tirecav_ros.cli.common import add_config_args, add_hub_args, load_config
 
 
 def register(subparsers) -> None:
@@ -55,12 +55,7 @@ def register(subparsers) -> None:
                         help='travel speed [km/h] (required for distance data)')
     parser.add_argument('--rate-hz', type=float, default=None, metavar='R',
                         help='resample to this uniform rate [Hz] (default: keep rows)')
-    hub = parser.add_mutually_exclusive_group()
-    hub.add_argument('--hub-zero', action='store_true',
-                     help='also write a hub_displacement topic of zeros')
-    hub.add_argument('--hub-follow-hz', type=float, default=None, metavar='F',
-                     help='write a hub_displacement that follows the road below F Hz '
-                          '(zero-phase low-pass; a stand-in for the suspension)')
+    add_hub_args(parser)
     parser.add_argument('--start-time', type=float, default=0.0, metavar='S',
                         help='stamp of the first sample [s] (default 0)')
     add_config_args(parser)

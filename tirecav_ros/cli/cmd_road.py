@@ -13,7 +13,7 @@ The tire geometry (a, h_bar) and the joint name come from ``--config`` / ``-p``.
 import argparse
 
 from tirecav_core.errors import ParameterError
-from tirecav_ros.cli.common import add_config_args, load_config
+from tirecav_ros.cli.common import add_config_args, add_hub_args, load_config
 from tirecav_ros.cli.progress import add_quiet_arg, Progress
 
 CLASSES = tuple('ABCDEFGH')
@@ -41,12 +41,7 @@ def register(subparsers) -> None:
                              '2 a sin(theta_c) (default: on)')
     parser.add_argument('--envelope-length', type=float, default=None, metavar='M',
                         help='enveloping length [m] instead of the static contact length')
-    hub = parser.add_mutually_exclusive_group()
-    hub.add_argument('--hub-zero', action='store_true',
-                     help='also write a hub_displacement topic of zeros')
-    hub.add_argument('--hub-follow-hz', type=float, default=None, metavar='F',
-                     help='write a hub_displacement that follows the road below F Hz '
-                          '(zero-phase low-pass; a stand-in for the suspension)')
+    add_hub_args(parser)
     parser.add_argument('--start-time', type=float, default=0.0, metavar='S',
                         help='stamp of the first sample [s] (default 0)')
     parser.add_argument('--out', required=True, metavar='BAG',

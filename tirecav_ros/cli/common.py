@@ -110,3 +110,13 @@ def pyplot():
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     return plt
+
+
+def add_hub_args(parser) -> None:
+    """Add ``--hub-zero`` / ``--hub-follow-hz``: the hub topic written beside a road."""
+    hub = parser.add_mutually_exclusive_group()
+    hub.add_argument('--hub-zero', action='store_true',
+                     help='also write a hub_displacement topic of zeros')
+    hub.add_argument('--hub-follow-hz', type=float, default=None, metavar='F',
+                     help='write a hub_displacement that follows the road below F Hz '
+                          '(zero-phase low-pass; a stand-in for the suspension)')
