@@ -100,11 +100,28 @@ def point_accelerance(config: ModelConfig, freq_hz: NDArray) -> Dict[str, NDArra
     Modal sum of the retained shell modes (as the seed's Fig. 2.13), in vacuo and
     coupled.
     """
-    out = {}
     x = config.excitation.axial_fraction * config.tire.width
-    th = np.deg2rad(config.excitation.angle_deg)
+    return _drive_point_accelerance(config, freq_hz, 'free', x,
+                                    np.deg2rad(config.excitation.angle_deg))
+
+
+def loaded_point_accelerance(config: ModelConfig, freq_hz: NDArray) -> Dict[str, NDArray]:
+    """
+    Return |radial acceleration / force| at the top of the loaded tire [1/kg].
+
+    The seed's deformed-tire accelerance (Figs. 2.19 and 3.17: the point x = L_T / 2,
+    theta = 0 of the seed, whose angle runs from the top of the tire, theta = pi here):
+    hub and patch held, radial point force and response at the same point. Modal sum of
+    the dynamic coordinates as :func:`point_accelerance`, in vacuo and coupled.
+    """
+    return _drive_point_accelerance(config, freq_hz, 'deformed', 0.5 * config.tire.width,
+                                    np.pi)
+
+
+def _drive_point_accelerance(config, freq_hz, case, x, th) -> Dict[str, NDArray]:
+    out = {}
     for tag, cfg in (('vacuo', config.replace(cavity__enabled=False)), ('coupled', config)):
-        model = build_model(cfg, 'free', prune=False)
+        model = build_model(cfg, case, prune=False)
         st = model.structure
         b = st.dynamic_load(st.point_force(x, th))
         n = model.system.n_states
@@ -115,6 +132,69 @@ def point_accelerance(config: ModelConfig, freq_hz: NDArray) -> Dict[str, NDArra
         H = model.system.transfer(freq_hz, force, read)[:, 0, 0]
         out[tag] = np.abs((2 * np.pi * freq_hz) ** 2 * H)
     return out
+
+
+#: Measured structural peak frequencies [Hz] of the 195/65 R15 (Yamauchi and Akiyoshi
+#: 2002, as the seed reports them: section 2.4 for the free tire's point accelerance, 2.5
+#: for the loaded one), with what the seed says each is.
+MEASURED_PEAKS = {
+    'free': ((107.0, 'radial (1,3), seed 2.4'), (142.0, 'radial (1,0), seed 2.4')),
+    'loaded': ((35.0, 'low-frequency peak, seed 2.5 (the mounting, the seed suspects)'),),
+}
+#: Measured cavity peaks [Hz] of the same tire: free (seed 3.4), loaded (seed 2.5, 3.5).
+MEASURED_CAVITY = {'free': 238.0, 'loaded': 230.0}
+
+
+def hub_accelerance(config: ModelConfig, freq_hz: NDArray) -> Dict[str, NDArray]:
+    """
+    Return |hub acceleration / hub force| of the loaded tire, road held [1/kg].
+
+    The vertical driving-point accelerance at the spindle with the hub free to move (what
+    Sakata et al. 1990 measured on a car, seed ch. 1): the hub moves by z_h, the tire
+    answers with F_z = K(omega) z_h, the force that drives the massless hub is -F_z, so
+    ``|a / F| = omega^2 / |K|``. Its peaks are the loaded tire's modes with the hub free
+    (the zeros of K; the peaks of F_z per road, hub held, are its dips); at omega -> 0 it
+    is ``omega^2 / k`` with k the stiffness of the held patch. In vacuo and coupled.
+    """
+    out = {}
+    omega2 = (2 * np.pi * np.asarray(freq_hz, dtype=float)) ** 2
+    for tag, cfg in (('vacuo', config.replace(cavity__enabled=False)), ('coupled', config)):
+        system = build_model(cfg, 'deformed').system
+        H = system.frf(freq_hz, inputs=['hub'], outputs=['fz'])[:, 0, 0]
+        out[tag] = omega2 / np.abs(H)
+    return out
+
+
+def cavity_peaks(config: ModelConfig) -> Dict[str, float]:
+    """
+    Return the coupled (0,1,0) cavity peak [Hz] of the spindle F_z, free and loaded.
+
+    Free: per unit point force; loaded: per unit road height (:func:`cavity_peak`).
+    """
+    out = {}
+    for case, inp in (('free', 'force'), ('loaded', 'road')):
+        model = build_model(config, 'free' if case == 'free' else 'deformed')
+        out[case] = cavity_peak(model.system, inp, float(model.cavity.freq_hz[1]))[0]
+    return out
+
+
+def measured_peak_rows(freq_hz: NDArray, magnitude: NDArray, case: str,
+                       span: float = 0.25) -> List[dict]:
+    """
+    Set each measured peak of ``case`` beside the model's nearest local maximum.
+
+    The model's peak is the local maximum of ``magnitude`` nearest the measured
+    frequency within +-``span`` of it (None if there is none).
+    """
+    fp, _ = local_maxima(np.asarray(freq_hz), np.asarray(magnitude))
+    rows = []
+    for f_meas, what in MEASURED_PEAKS[case]:
+        near = fp[np.abs(fp - f_meas) <= span * f_meas]
+        f_model = float(near[np.argmin(np.abs(near - f_meas))]) if near.size else None
+        rows.append({'case': case, 'peak': what, 'measured_hz': f_meas,
+                     'model_hz': f_model,
+                     'residual': None if f_model is None else f_model / f_meas - 1.0})
+    return rows
 
 
 def modal_amplitudes(config: ModelConfig, freq_hz: NDArray,

@@ -39,11 +39,20 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def _plot(path, freq, curves: dict, ylabel: str, title: str) -> None:
+def _marks(case: str) -> list:
+    """Return the measured peak frequencies of ``case`` (structural and cavity) [Hz]."""
+    return [f for f, _ in validation.MEASURED_PEAKS[case]] + [
+        validation.MEASURED_CAVITY[case]]
+
+
+def _plot(path, freq, curves: dict, ylabel: str, title: str, marks=()) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for label, values in curves.items():
         ax.semilogy(freq, values, label=label)
+    for i, f_mark in enumerate(marks):
+        ax.axvline(f_mark, color='0.35', linestyle='--', linewidth=0.9,
+                   label='measured peaks' if i == 0 else None)
     ax.set_xlabel('frequency [Hz]')
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -60,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     """Write the report into ``--out``."""
     from tirecav_core.studies import STUDIES
     config = load_config(args)
-    stages = ['spindle curves', 'point accelerance', 'modal amplitudes', 'tables']
+    stages = ['spindle curves', 'point accelerance', 'loaded accelerance', 'modal amplitudes',
+              'tables']
     if not args.no_studies:
         stages += [f'{name} study' for name in STUDIES]
     with Progress('tirecav report', stages, args.quiet) as progress:
@@ -87,7 +97,27 @@ def _report(args, config, progress) -> str:
     acc = validation.point_accelerance(config, freq)
     _plot(os.path.join(out, 'free_point_accelerance.png'), freq,
           {'in vacuo': acc['vacuo'], 'coupled': acc['coupled']},
-          '|a / F| [1/kg]', 'free tire: radial point accelerance at the drive point')
+          '|a / F| [1/kg]', 'free tire: radial point accelerance at the drive point',
+          marks=_marks('free'))
+    progress.stage('loaded accelerance')
+    top = validation.loaded_point_accelerance(config, freq)
+    hub = validation.hub_accelerance(config, freq)
+    cav = validation.cavity_peaks(config)
+    _plot(os.path.join(out, 'loaded_point_accelerance.png'), freq,
+          {'in vacuo': top['vacuo'], 'coupled': top['coupled']},
+          '|a / F| [1/kg]', 'loaded tire: radial point accelerance at the top, hub held',
+          marks=_marks('loaded'))
+    _plot(os.path.join(out, 'loaded_hub_accelerance.png'), freq,
+          {'in vacuo': hub['vacuo'], 'coupled': hub['coupled']},
+          '|a / F| [1/kg]', 'loaded tire: vertical hub accelerance, hub free, road held',
+          marks=_marks('loaded'))
+    peaks = (validation.measured_peak_rows(freq, acc['coupled'], 'free')
+             + validation.measured_peak_rows(freq, hub['coupled'], 'loaded'))
+    for case in ('free', 'loaded'):
+        f_meas = validation.MEASURED_CAVITY[case]
+        peaks.append({'case': case, 'peak': 'cavity: (0,1,0) peak of the spindle F_z',
+                      'measured_hz': f_meas, 'model_hz': cav[case],
+                      'residual': cav[case] / f_meas - 1.0})
     progress.stage('modal amplitudes')
     amps = validation.modal_amplitudes(config, freq)
     _plot(os.path.join(out, 'free_modal_amplitudes.png'), freq, amps,
@@ -106,10 +136,26 @@ def _report(args, config, progress) -> str:
     for row in validation.claims(config):
         lines.append(f'| {row["claim"]} | {_fmt(row["seed"])} | {_fmt(row["computed"])} | '
                      f'{row["unit"]} | {row["note"]} |')
+    lines += ['', '## Accelerance peaks against the measured ones', '',
+              'Structural peaks: the local maximum of the coupled curve nearest the '
+              'measured peak, within 25 % of it (`validation.measured_peak_rows`): the '
+              'free point accelerance, and for the loaded tire the hub accelerance with '
+              'the hub free (`loaded_hub_accelerance.png`; the point accelerance at the '
+              'top with the hub held, the setting of the seed, is `loaded_point_accelerance'
+              '.png`). Cavity: the (0,1,0) peak of the spindle F_z '
+              '(`validation.cavity_peaks`). Measured (dashed lines in the figures): '
+              'Yamauchi and Akiyoshi 2002 (195/65 R15) as the seed reports them.', '',
+              '| tire | measured peak | measured [Hz] | model [Hz] | residual |',
+              '|---|---|---|---|---|']
+    for row in peaks:
+        model = '-' if row['model_hz'] is None else f'{row["model_hz"]:.1f}'
+        res = '-' if row['residual'] is None else f'{100 * row["residual"]:+.1f} %'
+        lines.append(f'| {row["case"]} | {row["peak"]} | {row["measured_hz"]:.0f} | '
+                     f'{model} | {res} |')
     lines += ['', '## Figures', ''] + [
         f'- `{name}.png` (data in `{name}.csv`)' for name in (
             'free_fz', 'free_mx', 'deformed_fz', 'deformed_mx', 'free_point_accelerance',
-            'free_modal_amplitudes')]
+            'loaded_point_accelerance', 'loaded_hub_accelerance', 'free_modal_amplitudes')]
     if not args.no_studies:
         lines += _chapter_4(config, out, progress)
     path = os.path.join(out, 'README.md')
