@@ -15,6 +15,7 @@ from tirecav_core.shell import shell_modes
 SMALL = {'model.structure_fmax_hz': 700.0, 'model.cavity_fmax_hz': 700.0,
          'model.residual_axial_order': 300, 'model.max_circ_order': 30}
 REAL = ModelConfig.default().with_values(SMALL)
+REAL_FULL = ModelConfig.default()
 
 
 @pytest.fixture(scope='module')
@@ -119,8 +120,17 @@ def test_loaded_cavity_splits_fore_aft_below_vertical():
 
 @pytest.mark.parametrize('case', ['free', 'deformed'])
 def test_passivity_with_sidewalls(case):
-    """The hub's driving point, free and loaded, absorbs power from 1 Hz to 1 kHz."""
-    s = build_model(REAL, case).system
+    """
+    The hub's driving point, free and loaded, absorbs power from 1 Hz to 1 kHz.
+
+    On the shipped mode sets: with the reduced sets of the other tests (shell modes to
+    700 Hz) a loaded tire with E 40 MPa and bulge 0.05 m (a calibration tried and not
+    kept) gives Im(H) = +1.8e-4 |H|max at 188 Hz, where
+    the static correction of the pressure loads on the truncated shell (an output) and the
+    hub's constraint-mode source of the cavity (an input) are not each other's transpose;
+    it is gone with the shell to 1800 Hz (docs/validation.md, "Passivity and the mode sets").
+    """
+    s = build_model(REAL_FULL, case).system
     f = np.geomspace(1.0, 1000.0, 400)
     H = s.frf(f, inputs=['hub'], outputs=['fz'])[:, 0, 0]
     # H is the tire's force on the hub per unit hub displacement; the power the hub puts
