@@ -6,8 +6,8 @@ Demo: the node on a random road, a cavity control switched on half-way, F_z spec
 1. starts ``spindle_loads_node`` as a subprocess on the default tire
    (config/tire_195_65R15.yaml);
 2. feeds it, in real time, an ISO 8608 class B road at 60 km/h sampled at 2 kHz
-   (``tirecav_core.road.iso8608_profile``, seed 1, enveloped over the static contact
-   length). The suspension follows the long waves, so the road is sent relative to the
+   (``tirecav_core.road.iso8608_profile``, seed 1, enveloped by the tire's tandem cams,
+   ``tirecav_core.enveloping``). The suspension follows the long waves, so the road is sent relative to the
    hub: its content below 4 Hz is removed (exact for the periodic harmonic sum);
 3. half-way through, switches a cavity control through the parameter service
    (``/spindle_loads/set_parameters``, as ``ros2 param set`` does): acoustic damping by
@@ -74,15 +74,17 @@ def road_input(config_path: str, iso_class: str, speed_kmh: float, duration_s: f
     """
     Return the road height relative to the hub [m], one sample per 1 / rate_hz.
 
-    ISO 8608 profile (:func:`tirecav_core.road.iso8608_profile`) enveloped over the static
-    contact chord, with the harmonics below :data:`HUB_FOLLOWS_BELOW_HZ` removed.
+    ISO 8608 profile (:func:`tirecav_core.road.iso8608_profile`) enveloped by the tire's
+    tandem cams (:mod:`tirecav_core.enveloping`, the effective height), with the
+    harmonics below :data:`HUB_FOLLOWS_BELOW_HZ` removed.
     """
+    from tirecav_core.enveloping import CamParameters, envelope_profile
     from tirecav_core.parameters import ModelConfig
-    from tirecav_core.road import contact_length, iso8608_profile
+    from tirecav_core.road import iso8608_profile
     cfg = ModelConfig.from_yaml(config_path)
-    profile = iso8608_profile(iso_class, speed_kmh / 3.6, duration_s, rate_hz, seed=seed,
-                              envelope_length_m=contact_length(cfg.tire.outer_radius,
-                                                               cfg.contact.static_depth))
+    profile = iso8608_profile(iso_class, speed_kmh / 3.6, duration_s, rate_hz, seed=seed)
+    profile, _ = envelope_profile(profile, 'cams', CamParameters.from_config(cfg),
+                                  band_limited=True)
     z = profile.z
     spec = np.fft.rfft(z)
     freq = np.fft.rfftfreq(z.size, 1.0 / rate_hz)

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tirecav_core.enveloping import CamParameters, envelope_profile
 from tirecav_core.errors import InputError
 from tirecav_core.road import contact_length, iso8608_profile, rolling_radius, wheel_angle
 from tirecav_ros import bags, mcap_writer
@@ -185,10 +186,12 @@ def test_road_bag_read_back_by_anyreader_and_rclpy(tmp_path, store):
                '--rate-hz', '2000', '--seed', '3', '--hub-zero', '--start-time', '2.5',
                '--out', str(out)])
     assert rc == 0
-    # Independent: the profile the command should have written (same core call).
+    # Independent: the profile the command should have written (same core calls: the
+    # default tandem cams of the default tire over the Fourier-interpolated road).
     a, h = 0.318, 0.01
-    prof = iso8608_profile('D', 15.0, 0.5, 2000.0, seed=3,
-                           envelope_length_m=contact_length(a, h))
+    prof, _ = envelope_profile(iso8608_profile('D', 15.0, 0.5, 2000.0, seed=3),
+                               'cams', CamParameters.for_tire(a, contact_length(a, h)),
+                               band_limited=True)
     angle = wheel_angle(prof.distance, rolling_radius(a, h))
     stamps = 2_500_000_000 + np.arange(1000) * 500_000      # 0.5 ms steps, exact in ns
     types = {'road_height': PointStamped, 'hub_displacement': Vector3Stamped,
@@ -408,7 +411,7 @@ def test_import_csv_writes_bag_and_rejects_bad_rows(tmp_path, capsys):
     good.write_text('distance_m,z_mm\n0,0.5\n1,1.5\n2,-0.5\n', encoding='utf-8')
     out = tmp_path / 'good'
     assert main(['import-csv', str(good), '--out', str(out), '--speed-kmh', '36',
-                 '--elevation-unit', 'mm']) == 0
+                 '--elevation-unit', 'mm', '--enveloping', 'none']) == 0
     inp = bags.read_inputs(str(out))
     # 1 m at 10 m/s: 0.1 s steps, exact in integer nanoseconds; mm -> m is exact here.
     np.testing.assert_array_equal(inp.stamp_ns, [0, 100_000_000, 200_000_000])

@@ -41,7 +41,7 @@ def test_real_profilometer_files_import(tmp_path, case):
     src.write_text(text, encoding='utf-8')
     out = tmp_path / 'bag'
     assert main(['import-csv', str(src), '--out', str(out), '--speed-kmh', '36',
-                 *extra]) == 0
+                 '--enveloping', 'none', *extra]) == 0
     # mm -> m and um -> m are one multiplication each: within 2 ulp of the exact value.
     np.testing.assert_allclose(_bag_elevations(out), 1e-3 * np.array(ELEV_MM), rtol=1e-15,
                                atol=0)
@@ -56,7 +56,7 @@ def test_latin1_header_needs_its_encoding(tmp_path, capsys):
                  '--speed-kmh', '36']) == 2
     assert '--encoding' in capsys.readouterr().err
     assert main(['import-csv', str(src), '--out', str(tmp_path / 'b'), '--speed-kmh', '36',
-                 '--encoding', 'latin-1']) == 0
+                 '--encoding', 'latin-1', '--no-envelope']) == 0
     np.testing.assert_allclose(_bag_elevations(tmp_path / 'b'), [1e-3, 2e-3], rtol=1e-15)
 
 
@@ -101,9 +101,44 @@ def test_hub_follow_hz_as_in_road(tmp_path):
     src.write_text('t_s,z_m\n' + rows, encoding='utf-8')
     out = tmp_path / 'bag'
     assert main(['import-csv', str(src), '--out', str(out), '--columns', 'time,elevation',
-                 '--rate-hz', '2000', '--hub-follow-hz', '12']) == 0
+                 '--rate-hz', '2000', '--hub-follow-hz', '12', '--enveloping', 'none']) == 0
     hub = [m.vector.z for t, _, m in read_rosbags(out) if t == '/hub_displacement']
     road = _bag_elevations(out)
     # The same core filter on the same (resampled) samples: equal to round-off of the
     # resampling (linear interpolation at the file's own times: exact up to 1 ulp).
     np.testing.assert_allclose(hub, hub_following(road, 2000.0, 12.0), rtol=0, atol=1e-15)
+
+
+def test_imported_profile_is_enveloped_by_the_cams(tmp_path):
+    """
+    By default the bag holds the cams' effective height of the file's profile.
+
+    Independent: the core enveloping of the same distances and elevations (the import
+    adds only the unit factor, exact for metres), to round-off.
+    """
+    from tirecav_core.enveloping import cams, CamParameters
+    from tirecav_core.parameters import ModelConfig
+    s = 0.002 * np.arange(400)
+    z = np.where((s >= 0.3) & (s < 0.32), 0.01, 0.0)            # a 10 mm x 20 mm cleat
+    src = tmp_path / 'cleat.csv'
+    src.write_text('distance_m,z_m\n' + ''.join(f'{a:.17g},{b:.17g}\n' for a, b in zip(s, z)),
+                   encoding='utf-8')
+    out = tmp_path / 'bag'
+    assert main(['import-csv', str(src), '--out', str(out), '--speed-kmh', '36']) == 0
+    want = cams(s, z, CamParameters.from_config(ModelConfig.default())).height
+    got = _bag_elevations(out)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+    # enveloped: the cleat's sharp edges are gone, its height is not reached
+    assert got.max() < 0.01 and np.max(np.abs(np.diff(got))) < 0.2 * 0.01
+
+
+def test_time_profile_without_speed_cannot_be_enveloped(tmp_path, capsys):
+    """A time-elevation file without a speed: one line naming the fix, no bag."""
+    src = tmp_path / 'p.csv'
+    src.write_text('t_s,z_m\n0,0\n0.001,0.001\n', encoding='utf-8')
+    capsys.readouterr()
+    assert main(['import-csv', str(src), '--out', str(tmp_path / 'bag'), '--columns',
+                 'time,elevation']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and '--speed-kmh' in err[0] and '--enveloping none' in err[0]
+    assert not (tmp_path / 'bag').exists()

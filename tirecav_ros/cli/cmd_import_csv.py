@@ -7,7 +7,9 @@ given, columns by header name or index, units from the header or the options (an
 elevation unit stated nowhere is refused), any text encoding. Implausible elevations and
 a sampling too coarse for the cavity band are reported as warnings. ``--rate-hz``
 resamples to a uniform time grid (linear interpolation). With a speed, the bag also
-carries ``joint_states`` (rolling without slip at a - h_bar / 3). ``--hub-zero`` writes a
+carries ``joint_states`` (rolling without slip at a - h_bar / 3). The road is enveloped
+as ``tirecav road`` does (``--enveloping``: the tandem cams by default, which need the
+speed; ``none`` writes the file's elevations as they are). ``--hub-zero`` writes a
 hub displacement of zeros, ``--hub-follow-hz F`` one that follows the road below F, as
 ``tirecav road`` does (the samples must be uniform: give ``--rate-hz`` otherwise).
 """
@@ -16,7 +18,8 @@ import argparse
 import sys
 
 from tirecav_core.errors import ParameterError
-from tirecav_ros.cli.common import add_config_args, add_hub_args, load_config
+from tirecav_ros.cli.common import (add_config_args, add_enveloping_args, add_hub_args,
+                                    describe_enveloping, enveloping_choice, load_config)
 
 
 def register(subparsers) -> None:
@@ -55,6 +58,7 @@ def register(subparsers) -> None:
                         help='travel speed [km/h] (required for distance data)')
     parser.add_argument('--rate-hz', type=float, default=None, metavar='R',
                         help='resample to this uniform rate [Hz] (default: keep rows)')
+    add_enveloping_args(parser)
     add_hub_args(parser)
     parser.add_argument('--start-time', type=float, default=0.0, metavar='S',
                         help='stamp of the first sample [s] (default 0)')
@@ -82,6 +86,10 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError('--speed-kmh', 'distance-elevation data need a travel speed')
     if not np.isfinite(args.start_time) or args.start_time < 0.0:
         raise ParameterError('--start-time', f'expected a time >= 0, got {args.start_time}')
+    model, cams, length = enveloping_choice(args, config)
+    if model != 'none' and speed is None:
+        raise ParameterError('--enveloping', f'{model} envelopes over distance: a '
+                             'time-elevation file needs --speed-kmh (or --enveloping none)')
     got = read_profile(args.file, kind=kind, x_column=args.x_column,
                        z_column=args.z_column, delimiter=args.delimiter,
                        decimal=args.decimal, encoding=args.encoding,
@@ -92,6 +100,12 @@ def run(args: argparse.Namespace) -> int:
     warnings = list(got.warnings)
     if args.rate_hz is not None:
         prof = road.resample(prof, args.rate_hz)
+    raw = prof
+    slope = None
+    if model != 'none':
+        from tirecav_core.enveloping import envelope_profile
+        prof, eff = envelope_profile(prof, model, cams, length)
+        slope = eff.slope
     hub = None
     if args.hub_follow_hz is not None:
         dt = np.diff(prof.t)
@@ -111,15 +125,16 @@ def run(args: argparse.Namespace) -> int:
     print(f'{args.file}: {got.delimiter}-separated, decimal {got.decimal!r}, columns '
           f'{got.columns[0]!r} [{got.units[0]}] and {got.columns[1]!r} [{got.units[1]}]')
     print(f'{prof.t.size} samples over {prof.t[-1] - prof.t[0]:.4g} s '
-          f'(mean rate {prof.rate_hz:.6g} Hz), elevation {1e3 * prof.z.min():.3f} .. '
-          f'{1e3 * prof.z.max():.3f} mm')
+          f'(mean rate {prof.rate_hz:.6g} Hz), elevation {1e3 * raw.z.min():.3f} .. '
+          f'{1e3 * raw.z.max():.3f} mm')
+    print(describe_enveloping(model, cams, length, prof.z, slope))
     if hub is not None:
         print(f'hub follows the road below {args.hub_follow_hz:g} Hz: rms compression '
               f'{1e3 * float(np.std(prof.z - hub)):.3f} mm')
     if args.rate_hz is not None:
         # The resampled grid's rate says nothing about the content: keep the file's own
         # warnings and add the elevation checks of the resampled profile only.
-        warnings += [w for w in profile_warnings(prof) if w not in warnings
+        warnings += [w for w in profile_warnings(raw) if w not in warnings
                      and not w.startswith('sample rate')]
     for text in warnings:
         print(f'tirecav import-csv: warning: {text}', file=sys.stderr)

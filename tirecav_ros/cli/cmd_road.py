@@ -2,7 +2,8 @@
 ``tirecav road``: write an input bag with a random ISO 8608 road profile.
 
 The profile (:func:`tirecav_core.road.iso8608_profile`) is sampled in time at the given
-speed; the bag (:func:`tirecav_ros.bags.write_input_bag`) holds ``road_height``,
+speed and enveloped (``--enveloping``: Schmeitz's tandem cams by default,
+:mod:`tirecav_core.enveloping`; the bag carries the effective height); the bag (:func:`tirecav_ros.bags.write_input_bag`) holds ``road_height``,
 ``joint_states`` (the wheel angle of rolling without slip at the effective rolling
 radius a - h_bar / 3) and, with ``--hub-zero``, a ``hub_displacement`` topic of zeros
 or, with ``--hub-follow-hz F``, one that follows the road below F
@@ -13,7 +14,8 @@ The tire geometry (a, h_bar) and the joint name come from ``--config`` / ``-p``.
 import argparse
 
 from tirecav_core.errors import ParameterError
-from tirecav_ros.cli.common import add_config_args, add_hub_args, load_config
+from tirecav_ros.cli.common import (add_config_args, add_enveloping_args, add_hub_args,
+                                    describe_enveloping, enveloping_choice, load_config)
 from tirecav_ros.cli.progress import add_quiet_arg, Progress
 
 CLASSES = tuple('ABCDEFGH')
@@ -36,11 +38,7 @@ def register(subparsers) -> None:
                         help='sampling rate of the road messages [Hz]')
     parser.add_argument('--seed', type=int, default=0, metavar='N',
                         help='random seed of the phases (default 0)')
-    parser.add_argument('--envelope', action=argparse.BooleanOptionalAction, default=True,
-                        help='average the profile over the static contact length '
-                             '2 a sin(theta_c) (default: on)')
-    parser.add_argument('--envelope-length', type=float, default=None, metavar='M',
-                        help='enveloping length [m] instead of the static contact length')
+    add_enveloping_args(parser)
     add_hub_args(parser)
     parser.add_argument('--start-time', type=float, default=0.0, metavar='S',
                         help='stamp of the first sample [s] (default 0)')
@@ -63,16 +61,24 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError('--speed-kmh', f'expected a speed > 0, got {args.speed_kmh}')
     if not np.isfinite(args.start_time) or args.start_time < 0.0:
         raise ParameterError('--start-time', f'expected a time >= 0, got {args.start_time}')
+    from tirecav_core.enveloping import envelope_profile
+
     a, h = config.tire.outer_radius, config.contact.static_depth
-    envelope = 0.0
-    if args.envelope:
-        envelope = (road.contact_length(a, h) if args.envelope_length is None
-                    else args.envelope_length)
+    model, cams, length = enveloping_choice(args, config)
     speed = args.speed_kmh / 3.6
     with Progress('tirecav road', ('profile', 'hub', 'bag'), args.quiet) as progress:
         progress.stage('profile')
+        # The rectangular window is exact on the harmonic sum (a sinc per harmonic); the
+        # cams roll over its Fourier interpolation.
         prof = road.iso8608_profile(args.iso_class, speed, args.duration, args.rate_hz,
-                                    seed=args.seed, envelope_length_m=envelope)
+                                    seed=args.seed,
+                                    envelope_length_m=length if model == 'rectangular'
+                                    else 0.0)
+        raw_std = float(np.std(prof.z))
+        slope = None
+        if model == 'cams':
+            prof, eff = envelope_profile(prof, 'cams', cams, band_limited=True)
+            slope = eff.slope
         r_e = road.rolling_radius(a, h)
         angle = road.wheel_angle(prof.distance, r_e)
         stamps = bags.seconds_to_ns(prof.t + args.start_time)
@@ -88,8 +94,8 @@ def run(args: argparse.Namespace) -> int:
     print(f'ISO 8608 class {args.iso_class}: {prof.t.size} samples at {args.rate_hz:g} Hz, '
           f'{speed:.3f} m/s over {prof.distance[-1]:.1f} m')
     print(f'band {n_low:.4g} .. {n_nyq:.4g} cycles/m, rms elevation '
-          f'{1e3 * float(np.std(prof.z)):.3f} mm, envelope length {envelope:.4f} m, '
-          f'rolling radius {r_e:.4f} m')
+          f'{1e3 * raw_std:.3f} mm, rolling radius {r_e:.4f} m')
+    print(describe_enveloping(model, cams, length, prof.z, slope))
     if hub is not None:
         print(f'hub follows the road below {args.hub_follow_hz:g} Hz: rms compression '
               f'{1e3 * float(np.std(prof.z - hub)):.3f} mm')

@@ -120,3 +120,58 @@ def add_hub_args(parser) -> None:
     hub.add_argument('--hub-follow-hz', type=float, default=None, metavar='F',
                      help='write a hub_displacement that follows the road below F Hz '
                           '(zero-phase low-pass; a stand-in for the suspension)')
+
+
+def add_enveloping_args(parser) -> None:
+    """Add ``--enveloping cams|rectangular|none`` and ``--envelope-length M``."""
+    from tirecav_core.enveloping import MODELS
+    parser.add_argument('--enveloping', choices=MODELS, default='cams',
+                        help="effective road: Schmeitz's tandem elliptical cams (default; "
+                             'effective height and slope), rectangular (moving average '
+                             'over the contact length) or none (the profile as it is)')
+    parser.add_argument('--no-envelope', dest='enveloping', action='store_const',
+                        const='none', help='same as --enveloping none')
+    parser.add_argument('--envelope-length', type=float, default=None, metavar='M',
+                        help='window length of --enveloping rectangular [m] (default: the '
+                             'static contact length 2 a sin(theta_c))')
+
+
+def enveloping_choice(args, config):
+    """
+    Return ``(model, CamParameters or None, window length or None)`` of the arguments.
+
+    The cams are the MF-Swift defaults for the configured tire
+    (:meth:`tirecav_core.enveloping.CamParameters.from_config`); the rectangular window
+    is ``--envelope-length`` or the static contact length.
+    """
+    from tirecav_core import road
+    from tirecav_core.enveloping import CamParameters
+    model = args.enveloping
+    if args.envelope_length is not None and model != 'rectangular':
+        raise ParameterError('--envelope-length', 'is the window of --enveloping '
+                             f'rectangular, not of {model}')
+    if model == 'cams':
+        return model, CamParameters.from_config(config), None
+    if model == 'rectangular':
+        length = args.envelope_length
+        if length is None:
+            length = road.contact_length(config.tire.outer_radius,
+                                         config.contact.static_depth)
+        elif not (np.isfinite(length) and length > 0.0):
+            raise ParameterError('--envelope-length', f'expected a length > 0 [m], got '
+                                 f'{length}')
+        return model, None, float(length)
+    return model, None, None
+
+
+def describe_enveloping(model, cams, length, height, slope) -> str:
+    """Return one line on the enveloping used and the effective road it gave."""
+    if model == 'cams':
+        return (f'enveloping: tandem cams a_e {cams.semi_length:.4f} m, b_e '
+                f'{cams.semi_height:.4f} m, c_e {cams.order:g}, l_s {cams.tandem_base:.4f} '
+                f'm; effective height rms {1e3 * float(np.std(height)):.3f} mm, slope rms '
+                f'{1e3 * float(np.std(slope)):.3f} mrad')
+    if model == 'rectangular':
+        return (f'enveloping: moving average over {length:.4f} m; effective height rms '
+                f'{1e3 * float(np.std(height)):.3f} mm')
+    return 'enveloping: none'
