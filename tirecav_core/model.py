@@ -9,7 +9,11 @@ command line, the state-space and the node:
 - case ``deformed``: the tire on the road with the contact patch held at the static
   depth h_bar (seed 2.2, model-notes item 4); inputs ``road`` (road height under the
   patch [m]) and ``hub`` [m]; the patch feels eps = road - hub;
-- either case with ``fore_aft=True``: also ``hub-x``, the fore-aft hub displacement [m].
+- either case with ``fore_aft=True``: also ``hub-x``, the fore-aft hub displacement [m];
+- the deformed case with ``road_slope=True``: also ``road-slope``, the effective forward
+  slope beta of the road under the patch [rad] (``enveloping.py``): the static contact
+  traction turns with the road plane, a tangential patch load (:func:`slope_load`,
+  docs/model.md 10).
 
 Contributions: shell modes with structural loss factor (``structure.py``), the static
 correction as D, the hub inertia, the contact patch (``contact.py``), the air cavity and
@@ -79,7 +83,7 @@ class TireModel:
 
 def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
                 wheel_angle_rad: float = 0.0, prune: bool = True,
-                fore_aft: bool = False) -> TireModel:
+                fore_aft: bool = False, road_slope: bool = False) -> TireModel:
     """
     Assemble the coupled model.
 
@@ -100,6 +104,10 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         antisymmetric families (the fore-aft p = 1 cavity mode, the band's x translation
         and wind-up), which the vertical inputs leave alone and pruning drops, so it is
         off unless asked for: about twice the states.
+    road_slope : bool
+        Add the input ``road-slope``: the effective forward slope beta of the road plane
+        under the patch [rad] (positive: the road rises ahead), deformed case only. Like
+        ``hub-x`` it drives the antisymmetric families, so it is off unless asked for.
 
     Returns
     -------
@@ -109,6 +117,9 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     config = config or ModelConfig.default()
     if case not in CASES:
         raise ParameterError('case', f'expected one of {CASES}, got {case!r}')
+    if road_slope and case != 'deformed':
+        raise ParameterError('road_slope', 'the road slope acts on the contact patch: it '
+                             f'needs the deformed case, got {case!r}')
     if not np.isfinite(wheel_angle_rad):
         raise ParameterError('wheel_angle_rad', f'expected a finite angle, got '
                              f'{wheel_angle_rad!r}')
@@ -117,7 +128,8 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     structure, contact = _structure(tire, config.model,
                                     config.contact if case == 'deformed' else None)
     drive = 'force' if case == 'free' else 'road'
-    builder = Builder(input_names=(drive, 'hub') + (('hub-x',) if fore_aft else ()))
+    builder = Builder(input_names=(drive, 'hub') + (('hub-x',) if fore_aft else ())
+                      + (('road-slope',) if road_slope else ()))
 
     # Structural block: mass-normalised dynamic coordinates, loss factor E(1 + i eta).
     n_s = structure.n_dynamic
@@ -163,6 +175,14 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         acc_loads['road'] = acc_eps
         acc_loads['hub'] = acc_loads['hub'] - acc_eps
         preload = contact.preload
+        if road_slope:
+            # A force input like the free tire's point force: its dynamic part on the
+            # patch-held modes, its truncated part as static feed-through.
+            f_slope = slope_load(structure, contact)
+            builder.add_input('structure', 'road-slope',
+                              force=structure.dynamic_load(f_slope))
+            builder.add_feedthrough_columns(
+                {'road-slope': structure.residual_output(f_slope)})
     builder.add_input('structure', 'hub', acceleration=structure.dynamic_load(-gamma_z))
 
     cavity = None
@@ -185,6 +205,35 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
     return TireModel(config=config, case=case, wheel_angle_rad=float(wheel_angle_rad),
                      system=system, structure=structure, cavity=cavity, contact=contact,
                      preload=preload)
+
+
+def slope_load(structure: Structure, contact) -> NDArray:
+    """
+    Return the generalised forces of a unit effective road slope on the static basis.
+
+    The road plane under the patch turned by beta (rising ahead) turns the static contact
+    traction with it, by -beta about +y (docs/model.md 10). The static traction on the
+    band is radial, ``t = p e_r`` (p outward, negative where the road presses), and
+    turning it gives ``delta t = -beta (e_y x t) = -beta p e_th``: a tangential patch
+    load, as distributed as the static pressure, whose x resultant is
+    ``-beta int p_c cos th dA = -beta W`` (W: the static wheel load). Per unit beta the
+    generalised force of coordinate j is ``-int p v_j dA`` (patch quadrature; the
+    tangential component v of the mode shapes, tensor-product evaluation).
+
+    Returns
+    -------
+    ndarray, shape (N_basis,)
+        [N m per rad per coordinate], for :meth:`Structure.dynamic_load` and
+        :meth:`Structure.residual_output`.
+
+    """
+    patch = contact.patch
+    basis = structure.basis
+    n_t, n_x = patch.theta_nodes.size, patch.x_nodes.size
+    load = (contact.pressure() * patch.area).reshape(n_t, n_x)     # p dA, (theta, x)
+    ang_v = basis._angular(patch.theta_nodes)[1]                   # (n_t, N_basis)
+    ax_v = basis.axial(patch.x_nodes)[1]                           # (n_x, N_basis)
+    return -basis.V * np.einsum('ij,ij->j', ang_v, load @ ax_v)
 
 
 def release_depth(config: ModelConfig) -> float:

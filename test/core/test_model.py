@@ -282,3 +282,85 @@ def test_viscous_equivalent_keeps_the_cavity_peak(case, inp, controls):
     uncoupled = cavity_peak(model.system.viscous_equivalent('uncoupled'), inp, f010)[1]
     assert abs(20 * np.log10(coupled / ref)) < 0.1
     assert abs(np.log(coupled / ref)) <= abs(np.log(uncoupled / ref))
+
+
+@pytest.fixture(scope='module')
+def sloped():
+    """The default tire (sidewalls, load-set patch) with the road-slope input."""
+    from tirecav_core.parameters import ModelConfig
+    return build_model(ModelConfig.default(), 'deformed', road_slope=True)
+
+
+def test_road_slope_static_limit(sloped):
+    """
+    A constant slope beta: the turned contact traction's resultant, docs/model.md 10.
+
+    Laws (independent quadratures over the patch): the band's momentum balance puts on
+    the hub every load on the band, the tangential traction ``beta p_c e_th`` (x
+    resultant ``-beta W`` exactly) plus the held patch's radial reaction R_x
+    (``Structure.contact_forces`` of the same load); the radial reaction has no moment
+    about the spin axis, so ``M_y = a beta int p_c dA``; the force line lies in the band's
+    mid-plane, ``y_c = d + L_T / 2`` from the spindle point, so ``M_z = -y_c F_x``.
+    """
+    from tirecav_core.contact import radial_force
+    from tirecav_core.model import slope_load
+    c, st, tire = sloped.contact, sloped.structure, sloped.config.tire
+    W = c.contact_force[2]
+    p, area = c.pressure(), c.patch.area
+    react = radial_force(c.patch, st.contact_forces(slope_load(st, c)) @ c.patch.basis)
+    H = sloped.system.frf(np.array([0.5]), inputs=['road-slope'])[0, :, 0]
+    fx, fy, fz, mx, my, mz = H.real
+    # 0.5 Hz against statics: the inertia of the lowest antisymmetric mode (~ 50 Hz)
+    # enters as (f / f_1)^2 = 1e-4; 1e-3 leaves room for the residual pseudo-modes.
+    assert fx == pytest.approx(-W + react[0], rel=1e-3)
+    assert my == pytest.approx(tire.outer_radius * np.sum(-p * area), rel=1e-3)
+    assert mz == pytest.approx(-(tire.spindle_offset + 0.5 * tire.width) * fx, rel=1e-3)
+    # the even pressure turned gives no vertical, lateral or roll resultant
+    assert max(abs(fy), abs(fz), abs(mx)) < 1e-9 * W
+    # Against the rigid-contact idealisation F_x = -beta W, M_y = (a - h) beta W: the held
+    # patch takes back R_x (4.4 % of W on this tire, it pushes forward), and the traction
+    # acts on the band's mid-surface at radius a: M_y / W = a <1 / cos th>_p lies between
+    # a and a / cos th_p, at most a (1 / cos th_p - 1) + h above the road line a - h.
+    a, h, th_p = tire.outer_radius, c.static_depth, c.patch.half_angle
+    assert 0.0 < react[0] / W < 0.1
+    assert fx / -W == pytest.approx(1.0 - react[0] / W, rel=1e-3)
+    assert 0.0 < my / W - (a - h) <= a * (1.0 / np.cos(th_p) - 1.0) + h
+
+
+def test_road_slope_leaves_the_vertical_inputs_alone(sloped):
+    """Adding road-slope changes no FRF of road and hub (the antisymmetric family added)."""
+    from tirecav_core.parameters import ModelConfig
+    plain = build_model(ModelConfig.default(), 'deformed').system
+    f = np.array([5.0, 150.0, 215.0, 230.0, 400.0])
+    H0 = plain.frf(f, inputs=['road', 'hub'])
+    H1 = sloped.system.frf(f, inputs=['road', 'hub'])
+    # the same matrices block for block; the added states are unreachable from road/hub
+    np.testing.assert_allclose(H1, H0, rtol=1e-9, atol=1e-9 * np.abs(H0).max())
+
+
+def test_road_slope_reciprocal_and_passive():
+    """
+    The slope load and a shell point force: H12 = H21; Re of the slope's mobility >= 0.
+
+    The collocated output of the slope input is its work-conjugate, ``f_slope . q`` (the
+    patch's tangential displacement weighted by the static pressure), 1-1000 Hz.
+    """
+    from tirecav_core.model import slope_load
+    model = build_model(CFG, 'deformed', prune=False, road_slope=True)
+    st = model.structure
+    col = np.zeros(model.system.n_states)
+    col[:st.n_dynamic] = st.dynamic_load(slope_load(st, model.contact))
+    point = _point_io(model, [(0.3 * CFG.tire.width, 2.0)])[:, 0]
+    F = np.column_stack([col, point])
+    freq = np.linspace(1.0, 1000.0, 1000)
+    H = model.system.transfer(freq, F, F.T)
+    scale = np.max(np.abs(H))
+    np.testing.assert_allclose(H[:, 0, 1] / scale, H[:, 1, 0] / scale, atol=1e-10)
+    mobility = 1j * 2 * np.pi * freq * H[:, 0, 0]
+    assert np.all(mobility.real >= -1e-12 * np.abs(mobility))
+
+
+def test_road_slope_needs_the_patch():
+    """The free tire has no patch to turn: refused, naming road_slope."""
+    with pytest.raises(ParameterError, match='road_slope'):
+        build_model(CFG, 'free', road_slope=True)
