@@ -30,15 +30,18 @@ variance in each bin is exactly ``G_d(n_k) dn``.
 
 Tire enveloping
 ---------------
-A tire does not follow features shorter than its contact patch. With enveloping, the
-elevation is the moving average of the profile over the contact length ``l_c``,
-centred on the patch centre. For the harmonic sum this average is exact: each harmonic
-is multiplied by ``sinc(n l_c) = sin(pi n l_c) / (pi n l_c)`` (the transfer function of
-a rectangular window), so the enveloped PSD is ``G_d(n) sinc^2(n l_c)``. The default
+A tire does not follow features shorter than its contact patch. The default enveloping
+is Schmeitz's tandem of elliptical cams (``tirecav_core/enveloping.py``: effective height
+and slope). The alternative here, ``envelope_length_m``, is the moving average of the
+profile over the contact length ``l_c``, centred on the patch centre. For the harmonic
+sum this average is exact: each harmonic is multiplied by
+``sinc(n l_c) = sin(pi n l_c) / (pi n l_c)`` (the transfer function of a rectangular
+window), so the enveloped PSD is ``G_d(n) sinc^2(n l_c)``. The default
 contact length is the chord of the static patch, ``l_c = 2 a sin(theta_c)`` with
 ``cos(theta_c) = (a - h_bar) / a`` (seed eq. 2.23-2.24, whose angle is measured from
 the top: ``theta_c = pi - theta_p``); for the seed's tire (a = 0.318 m,
-h_bar = 0.01 m) ``theta_c`` = 14.4 deg and ``l_c`` = 0.158 m.
+h_bar = 0.01 m) ``theta_c`` = 14.4 deg and ``l_c`` = 0.158 m. Its zeros at ``k / l_c``
+fall at ``k V / l_c`` [Hz]: on the cavity band at 62.7 km/h.
 """
 
 from __future__ import annotations

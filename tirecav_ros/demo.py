@@ -7,8 +7,9 @@ Demo: the node on a random road, a cavity control switched on half-way, F_z spec
    (config/tire_195_65R15.yaml);
 2. feeds it, in real time, an ISO 8608 class B road at 60 km/h sampled at 2 kHz
    (``tirecav_core.road.iso8608_profile``, seed 1, enveloped by the tire's tandem cams,
-   ``tirecav_core.enveloping``). The suspension follows the long waves, so the road is sent relative to the
-   hub: its content below 4 Hz is removed (exact for the periodic harmonic sum);
+   ``tirecav_core.enveloping``). The suspension follows the long waves, so the road is
+   sent relative to the hub: its content below 4 Hz is removed (exact for the periodic
+   harmonic sum);
 3. half-way through, switches a cavity control through the parameter service
    (``/spindle_loads/set_parameters``, as ``ros2 param set`` does): acoustic damping by
    default, or the secondary cavities;

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from tirecav_core.enveloping import (CamParameters, cam_height, cams, envelope,
+from tirecav_core.enveloping import (cam_height, CamParameters, cams, envelope,
                                      envelope_profile, fourier_upsample, rectangular)
 from tirecav_core.errors import InputError, ParameterError
 from tirecav_core.road import contact_length, iso8608_profile
@@ -44,7 +44,7 @@ def _gains(speed_kmh, duration=16.0):
     # Hann, 1024 samples: 2 Hz bins, 62 averages (per-bin scatter ~ 13 %, 0.6 dB, on
     # each PSD; the ratios of spectra of one road scatter less). A zero of the
     # rectangular window stays more than 15 dB deep at this resolution.
-    kw = dict(fs=RATE, window='hann', nperseg=1024)
+    kw = {'fs': RATE, 'window': 'hann', 'nperseg': 1024}
     f, s_z = signal.welch(prof.z, **kw)
     s = {k: signal.welch(x, **kw)[1] for k, x in
          (('w', eff.height), ('beta', eff.slope), ('front', eff.front), ('rear', eff.rear),

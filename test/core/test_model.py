@@ -286,7 +286,7 @@ def test_viscous_equivalent_keeps_the_cavity_peak(case, inp, controls):
 
 @pytest.fixture(scope='module')
 def sloped():
-    """The default tire (sidewalls, load-set patch) with the road-slope input."""
+    """Return the default tire (sidewalls, load-set patch) with the road-slope input."""
     from tirecav_core.parameters import ModelConfig
     return build_model(ModelConfig.default(), 'deformed', road_slope=True)
 

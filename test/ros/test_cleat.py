@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from tirecav_core.enveloping import cams, CamParameters
+from tirecav_core.enveloping import CamParameters, cams
 from tirecav_core.model import build_model
 from tirecav_core.parameters import ModelConfig
 from tirecav_ros import bags
@@ -33,7 +33,7 @@ def _csv(path):
 
 
 def _spectrum_close(got, x):
-    """The CSV's spectrum equals |rfft(x)| dt to the CSV's 10 significant digits."""
+    """Check a CSV spectrum against |rfft(x)| dt to the CSV's 10 significant digits."""
     # each written value is within 5e-10 of itself (relative), so a line of the sum
     # sum x_i e^(-i ...) dt moves by at most n 5e-10 max|x| dt, plus its own rounding
     bound = x.size * 5e-10 * np.max(np.abs(x)) / RATE

@@ -3,7 +3,8 @@
 
 The profile (:func:`tirecav_core.road.iso8608_profile`) is sampled in time at the given
 speed and enveloped (``--enveloping``: Schmeitz's tandem cams by default,
-:mod:`tirecav_core.enveloping`; the bag carries the effective height); the bag (:func:`tirecav_ros.bags.write_input_bag`) holds ``road_height``,
+:mod:`tirecav_core.enveloping`; the bag carries the effective height); the bag
+(:func:`tirecav_ros.bags.write_input_bag`) holds ``road_height``,
 ``joint_states`` (the wheel angle of rolling without slip at the effective rolling
 radius a - h_bar / 3) and, with ``--hub-zero``, a ``hub_displacement`` topic of zeros
 or, with ``--hub-follow-hz F``, one that follows the road below F
