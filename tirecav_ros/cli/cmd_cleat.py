@@ -96,6 +96,8 @@ def slope_response(config, t, slope):
 
     from tirecav_core.model import build_model
     n = t.size
+    if not np.any(slope):
+        return np.zeros((n, 6))             # rectangular or no enveloping: no slope
     dt = float(t[1] - t[0])
     nfft = 1 << int(np.ceil(np.log2(2 * n)))
     freq = np.fft.rfftfreq(nfft, dt)
