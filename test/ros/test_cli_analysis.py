@@ -108,3 +108,24 @@ def test_errors_exit_2_with_one_line(args, name):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and name in lines[0], proc.stderr
     assert 'Traceback' not in proc.stderr
+
+
+def test_frf_road_slope_is_the_engine_input(capsys):
+    """--input road-slope (deformed) is build_model's road-slope; refused for the free tire."""
+    from tirecav_ros.cli import main
+    small = {'model.structure_fmax_hz': 700.0, 'model.cavity_fmax_hz': 700.0,
+             'model.residual_axial_order': 300, 'model.max_circ_order': 30}
+    capsys.readouterr()
+    assert main(['frf', '--case', 'deformed', '--input', 'road-slope', *SMALL,
+                 '--freqs', '1,230', '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data['input'] == 'road-slope' and data['units']['force'] == 'N/rad'
+    model = build_model(ModelConfig.default().with_values(small), 'deformed',
+                        road_slope=True)
+    H = model.system.frf(np.array(data['freq_hz']), inputs=['road-slope'])[:, :, 0]
+    for name, i in (('fx', 0), ('my', 4)):
+        got = np.array(data[name])
+        np.testing.assert_allclose(got[:, 0] + 1j * got[:, 1], H[:, i], rtol=1e-9,
+                                   atol=1e-9 * np.abs(H).max())
+    assert main(['frf', '--case', 'free', '--input', 'road-slope', '--freqs', '10']) == 2
+    assert '--input' in capsys.readouterr().err

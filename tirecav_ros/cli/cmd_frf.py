@@ -34,8 +34,9 @@ def register(subparsers) -> None:
     p.add_argument('--case', choices=('free', 'deformed'), default='free')
     p.add_argument('--input', default=None, metavar='NAME[,NAME]',
                    help='input: force, road, hub (vertical hub displacement), hub-x '
-                   '(fore-aft hub displacement), a comma-separated list or all (every '
-                   'input but hub-x, which is built only when named)'
+                   '(fore-aft hub displacement), road-slope (effective forward slope of '
+                   'the road [rad], deformed), a comma-separated list or all (every '
+                   'input but hub-x and road-slope, which are built only when named)'
                    '(default: force for free, road for deformed)')
     p.add_argument('--no-cavity', action='store_true', help='in vacuo tire')
     p.add_argument('--fmin', type=float, default=None, metavar='HZ',
@@ -71,8 +72,10 @@ def compute_inputs(config, case: str, input_text, no_cavity: bool, freq_hz: np.n
         config = config.replace(cavity__enabled=False)
     text = input_text or ('force' if case == 'free' else 'road')
     asked = [t.strip() for t in text.split(',')]
-    # the fore-aft hub input keeps the antisymmetric family, so it is built only on request
-    model = build_model(config, case, fore_aft='hub-x' in asked)
+    # the fore-aft hub input and the road slope keep the antisymmetric family, so they are
+    # built only on request (the slope only on the road: deformed)
+    model = build_model(config, case, fore_aft='hub-x' in asked,
+                        road_slope='road-slope' in asked and case == 'deformed')
     have = list(model.system.input_names)
     names = have if text == 'all' else asked
     for name in names:

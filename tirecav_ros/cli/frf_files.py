@@ -30,11 +30,12 @@ from tirecav_core.errors import InputError
 from tirecav_ros.cli.common import ensure_parent
 
 #: Unit of each input of the model.
-INPUT_UNITS = {'force': 'N', 'road': 'm', 'hub': 'm', 'hub-x': 'm'}
+INPUT_UNITS = {'force': 'N', 'road': 'm', 'hub': 'm', 'hub-x': 'm', 'road-slope': 'rad'}
 #: Reference node of each input in the UFF records.
-REFERENCE_NODES = {'force': 2, 'road': 3, 'hub': 4, 'hub-x': 4}
-#: Direction of each input in the UFF records (1 = x, 3 = z of the wheel frame).
-REFERENCE_DIRS = {'force': 3, 'road': 3, 'hub': 3, 'hub-x': 1}
+REFERENCE_NODES = {'force': 2, 'road': 3, 'hub': 4, 'hub-x': 4, 'road-slope': 3}
+#: Direction of each input in the UFF records (1 = x, 3 = z of the wheel frame, 5 = the
+#: rotation about y: the road plane's slope).
+REFERENCE_DIRS = {'force': 3, 'road': 3, 'hub': 3, 'hub-x': 1, 'road-slope': 5}
 #: Response node of the spindle point in the UFF records.
 SPINDLE_NODE = 1
 #: UFF specific data types (dataset 58, records 8-10).
@@ -107,7 +108,7 @@ def write_uff(path: str, freq_hz: np.ndarray, H: np.ndarray, inputs: Sequence[st
                     ordinate_axis_units_lab=output_unit(out),
                     orddenom_spec_data_type=(UFF_EXCITATION_FORCE if unit == 'N'
                                              else UFF_DISPLACEMENT),
-                    orddenom_len_unit_exp=0 if unit == 'N' else 1,
+                    orddenom_len_unit_exp=1 if unit == 'm' else 0,
                     orddenom_force_unit_exp=1 if unit == 'N' else 0,
                     orddenom_axis_units_lab=unit,
                     data=np.ascontiguousarray(H[:, i, k], dtype=complex), x=x)
