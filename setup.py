@@ -22,8 +22,10 @@ setup(
     # rosbags: the bag writer subclasses its MCAP storage (internals of 0.11).
     # test: what `colcon test` needs to find and run the pytest suite (colcon-core looks
     # for pytest here; tests_require is not used: colcon-core caps setuptools below 80).
-    # mcap: the stream reader of bags cut short; pyuff: UFF dataset 58 files.
+    # mcap: the stream reader of bags cut short; pyuff: UFF dataset 58 files; fleet: the
+    # Dask cluster of `tirecav fleet`.
     extras_require={'plot': ['matplotlib'], 'uff': ['pyuff'],
+                    'fleet': ['dask', 'distributed'],
                     'bags': ['rosbags>=0.11.9,<0.12', 'mcap==1.6.0'],
                     'test': ['pytest', 'mcap==1.6.0', 'mcap-ros2-support==0.6.0']},
     zip_safe=True,
