@@ -236,6 +236,16 @@ def clear_build_caches() -> None:
     assembly._undamped_cache.clear()
 
 
+def structure_cache_info():
+    """
+    Return the statistics of the cache of structural blocks (``functools`` cache info).
+
+    ``misses`` counts the structural blocks (with their static contact) this process has
+    built, ``hits`` the models that reused one.
+    """
+    return _structure.cache_info()
+
+
 @functools.lru_cache(maxsize=8)
 def _structure(tire, model, contact):
     """

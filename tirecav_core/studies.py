@@ -199,7 +199,7 @@ def spindle_response(config: ModelConfig, case: str, freq_hz: NDArray,
         Columns F_z [N per unit input] and M_x [N m per unit input].
 
     """
-    return _Response(_system(config, case, wheel_angle_rad, exact))(freq_hz)
+    return SpindleResponse(_system(config, case, wheel_angle_rad, exact))(freq_hz)
 
 
 def _system(config: ModelConfig, case: str, wheel_angle_rad: float = 0.0,
@@ -209,16 +209,43 @@ def _system(config: ModelConfig, case: str, wheel_angle_rad: float = 0.0,
     return system if exact else replace(system, extra=())
 
 
-class _Response:
-    """F_z and M_x of one assembled system per unit drive, evaluated on demand."""
+class SpindleResponse:
+    """
+    Spindle outputs of one assembled system per unit of one input, evaluated on demand.
 
-    def __init__(self, system) -> None:
+    Parameters
+    ----------
+    system : AssembledSystem
+        The model.
+    input_name : str, optional
+        The input (default the drive, ``system.input_names[0]``).
+    outputs : sequence of str
+        The output channels, in order (default F_z and M_x).
+
+    """
+
+    def __init__(self, system, input_name: Optional[str] = None,
+                 outputs: Sequence[str] = ('fz', 'mx')) -> None:
         self.system = system
+        self.input_name = input_name or system.input_names[0]
+        self.outputs = list(outputs)
 
     def __call__(self, freq_hz: ArrayLike) -> NDArray:
-        s = self.system
-        return s.frf(np.atleast_1d(freq_hz), inputs=[s.input_names[0]],
-                     outputs=['fz', 'mx'])[:, :, 0]
+        return self.system.frf(np.atleast_1d(freq_hz), inputs=[self.input_name],
+                               outputs=self.outputs)[:, :, 0]
+
+    def cavity_peak(self, freq_hz: NDArray, f010_hz: float, channel: int = 0,
+                    values: Optional[NDArray] = None) -> Tuple[float, float]:
+        """
+        Return the cavity peak of |channel| (frequency [Hz], level), refined.
+
+        The grid maximum within the window (:func:`cavity_peak`) refined by
+        :meth:`refine`, as the studies do it; ``values`` are the channel's values on
+        ``freq_hz`` when they are at hand.
+        """
+        if values is None:
+            values = self(freq_hz)[:, channel]
+        return self.refine(*_grid_peak(freq_hz, np.abs(values), f010_hz), channel=channel)
 
     def refine(self, f_hz: float, step_hz: float, channel: int = 0, levels: int = 3,
                points: int = 21) -> Tuple[float, float]:
@@ -520,12 +547,13 @@ def study_settings(name: str, config: ModelConfig, values: Optional[Sequence] = 
     return base, settings, notes
 
 
-def _curve(label: str, value: Any, response: _Response, freq_hz: NDArray, f010_hz: float,
-           center_hz: Optional[float], time_domain: Optional[_Response] = None) -> Curve:
+def _curve(label: str, value: Any, response: SpindleResponse, freq_hz: NDArray,
+           f010_hz: float, center_hz: Optional[float],
+           time_domain: Optional[SpindleResponse] = None) -> Curve:
     """Evaluate a response on the grid; refine its peaks; return the Curve."""
     H = response(freq_hz)
     fz = np.abs(H[:, 0])
-    peak_hz, level = response.refine(*_grid_peak(freq_hz, fz, f010_hz))
+    peak_hz, level = response.cavity_peak(freq_hz, f010_hz, values=H[:, 0])
     f_mx, _ = _grid_peak(freq_hz, np.abs(H[:, 1]), f010_hz)
     _, mx_level = response.refine(f_mx, _step(freq_hz, f_mx), channel=1)
     split = None
@@ -592,8 +620,8 @@ def run_study(name: str, config: Optional[ModelConfig] = None, case: str = 'free
                              f'cover the cavity window [{lo:.1f}, {hi:.1f}] Hz (+-15 % of '
                              f'f_010 = {f010:.1f} Hz)')
     base_cfg, _, _ = study_settings(name, config, values, False)
-    baseline = _curve('baseline', None, _Response(_system(base_cfg, case)), freq_hz, f010,
-                      None)
+    baseline = _curve('baseline', None, SpindleResponse(_system(base_cfg, case)), freq_hz,
+                      f010, None)
     # The split brackets the baseline cavity peak (tube studies only).
     center = baseline.peak_hz if name != 'damping' else None
     _, settings, notes = study_settings(name, config, values, tuned, center)
@@ -604,7 +632,8 @@ def run_study(name: str, config: Optional[ModelConfig] = None, case: str = 'free
         system = _system(s.config, case)
         td = None
         if system.extra:
-            td = _Response(replace(system, extra=()))
-        curves.append(_curve(s.label, s.value, _Response(system), freq_hz, f010, center, td))
+            td = SpindleResponse(replace(system, extra=()))
+        curves.append(_curve(s.label, s.value, SpindleResponse(system), freq_hz, f010, center,
+                             td))
     return StudyResult(name=name, case=case, freq_hz=freq_hz, f010_hz=f010,
                        baseline=baseline, curves=tuple(curves), notes=notes)

@@ -244,14 +244,14 @@ def test_uncoupled_viscous_form_of_the_acoustic_loss_lowers_the_cavity_peak():
     from dataclasses import replace as dc_replace
 
     from tirecav_core.model import build_model
-    from tirecav_core.studies import _Response
+    from tirecav_core.studies import SpindleResponse
     cfg = BASE.with_values({'controls.acoustic_damping.enabled': True,
                             'controls.acoustic_damping.loss_factor': 0.03})
     system = build_model(cfg, 'free').system
     f010 = cavity_frequency(cfg)
     peaks = []
     for s in (system, system.viscous_equivalent('uncoupled')):
-        r = _Response(dc_replace(s))
+        r = SpindleResponse(dc_replace(s))
         mag = np.abs(r(GRID)[:, 0])
         f_pk, _ = cavity_peak(GRID, mag, f010)
         peaks.append(r.refine(f_pk, 0.25))

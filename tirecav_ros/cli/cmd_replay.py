@@ -35,6 +35,7 @@ import dataclasses
 import os
 import sys
 import time
+from typing import Optional
 
 from tirecav_core.status import REJECTED as REJECTED_STATUSES
 from tirecav_ros.analysis import third_octave_levels  # noqa: F401 (this module's API)
@@ -68,6 +69,18 @@ def register(subparsers) -> None:
                              'published sample to CSV')
     parser.add_argument('--plot', metavar='FILE', default=None,
                         help='PNG with the F_z spectrogram, PSD and third-octave levels')
+    add_replay_options(parser)
+    add_quiet_arg(parser)
+    parser.set_defaults(func=run)
+
+
+def add_replay_options(parser) -> None:
+    """
+    Add the options that set how a bag is replayed (shared with ``tirecav fleet replay``).
+
+    Everything but the input bag and the output files: the case, the topic names, the
+    wheels, the sample times, the rejection limit, ``--config`` and ``-p``.
+    """
     parser.add_argument('--case', default='deformed', choices=('deformed', 'free'),
                         help='tire case of the simulator (default deformed)')
     parser.add_argument('--namespace', default='/', metavar='NS',
@@ -86,8 +99,6 @@ def register(subparsers) -> None:
                                               'for exit status 0 (default '
                                               f'{MAX_REJECTED_SHARE:g})')
     add_config_args(parser)
-    add_quiet_arg(parser)
-    parser.set_defaults(func=run)
 
 
 def _wheel_setups(args):
@@ -142,12 +153,39 @@ def run(args: argparse.Namespace) -> int:
     stages += ['csv'] if args.csv else []
     stages += ['plot'] if args.plot else []
     with Progress('tirecav replay', stages, args.quiet) as progress:
-        results, counts, marks = _replay(args, setups, progress)
+        results, counts, marks = replay(args, setups, progress)
     return _summary(args, results, counts, marks)
 
 
-def _replay(args, setups, progress):
-    """Read, run and write every wheel; return (results, counts, time marks)."""
+def replay(args: argparse.Namespace, setups=None, progress: Optional[Progress] = None):
+    """
+    Read, run and write every wheel of one replay: the work of ``tirecav replay``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The options of ``tirecav replay`` (``bag``, ``out``, ``csv``, ``plot`` and those
+        of :func:`add_replay_options`).
+    setups : list, optional
+        ``[(label, WheelTopics, ModelConfig)]`` of the wheels (default: from ``args``).
+    progress : Progress, optional
+        Bar whose stages are advanced (default: none shown).
+
+    Returns
+    -------
+    results : list of tuple
+        Per wheel ``(label, inputs, status, wrench, accepted, result, stamps used,
+        config)``: status names (N,), wrench (N, 6) [N, N m], accepted mask (N,).
+    counts : dict
+        Messages written per topic of the output bag.
+    marks : tuple of float
+        Time marks of the stages [s] (for the summary's timing line).
+
+    """
+    if setups is None:
+        setups = _wheel_setups(args)
+    if progress is None:
+        progress = Progress('tirecav replay', (), quiet=True)
     import numpy as np
 
     from tirecav_core.errors import InputError

@@ -1,5 +1,5 @@
 """
-Progress of the long commands (study, report, replay, road) on standard error.
+Progress of the long commands (study, report, replay, road, fleet) on standard error.
 
 A :class:`Progress` is a tqdm bar over the named stages of a command: the stage being
 worked on, how many are done, the time elapsed (refreshed twice a second from a thread
@@ -45,16 +45,19 @@ class Progress:
         Names of the stages, in order (their number is the bar's total).
     quiet : bool
         ``--quiet``: never show the bar.
+    unit : str
+        What the bar counts (``stage``; ``bag`` for the tasks of ``tirecav fleet``).
 
     """
 
-    def __init__(self, command: str, stages: Sequence[str], quiet: bool = False) -> None:
+    def __init__(self, command: str, stages: Sequence[str], quiet: bool = False,
+                 unit: str = 'stage') -> None:
         from tqdm import tqdm
         self.command = command
         self.enabled = shown(quiet)
         self.bar = tqdm(total=len(stages), desc=command, file=sys.stderr, leave=False,
-                        disable=not self.enabled, unit='stage', dynamic_ncols=True,
-                        bar_format='{desc}{n_fmt}/{total_fmt} stages |{bar}| '
+                        disable=not self.enabled, unit=unit, dynamic_ncols=True,
+                        bar_format='{desc}{n_fmt}/{total_fmt} ' + unit + 's |{bar}| '
                                    '{elapsed}')
         self._current: Optional[str] = None
         self._stop = threading.Event()
@@ -73,6 +76,12 @@ class Progress:
         if self._current is not None:
             self.bar.update(1)
         self._current = name
+        self.bar.set_description(f'{self.command}: {name}', refresh=True)
+        return self
+
+    def advance(self, name: str) -> 'Progress':
+        """Count one item done, ``name``, when items finish in any order (tasks)."""
+        self.bar.update(1)
         self.bar.set_description(f'{self.command}: {name}', refresh=True)
         return self
 
