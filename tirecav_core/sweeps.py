@@ -89,8 +89,8 @@ def parse_grid(text: str) -> Grid:
     if not sep or not name or len(parts) != 3:
         raise ParameterError('--grid', f'expected NAME=START:STOP:COUNT, got {text!r}')
     if name not in REGISTRY:
-        raise ParameterError('--grid', f'{name!r} is not a parameter (see tirecav frf -h '
-                             'for --config and the parameter table in docs/node.md)')
+        raise ParameterError('--grid', f'{name!r} is not a parameter (the parameter table '
+                             'is in docs/node.md)')
     if REGISTRY[name].kind not in ('float', 'int'):
         raise ParameterError('--grid', f'{name} is a {REGISTRY[name].kind} parameter; a '
                              'grid needs a number')

@@ -91,6 +91,13 @@ def _out_dir(path: str) -> str:
     return path
 
 
+def _elapsed(t0: float, t_up: float, t_end: float) -> str:
+    """Return the run's time, and the cluster's start-up when it took any [s]."""
+    text = f'{t_end - t_up:.1f} s'
+    return text + (f' (+ {t_up - t0:.1f} s to start or reach the cluster)'
+                   if t_up - t0 >= 0.05 else '')
+
+
 def run_replay(args: argparse.Namespace) -> int:
     """Replay every bag; write the summary; return the exit status."""
     from tirecav_ros.fleet import replay as fr
@@ -111,14 +118,16 @@ def run_replay(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with _runner(args) as runner, Progress('tirecav fleet replay', bags, args.quiet,
                                            unit='bag') as progress:
+        t_up = time.perf_counter()
         items = [(bag, out_dir, options) for bag in bags]
         for outcome in runner.run(fr.replay_task, items, prefix='tirecav-replay'):
             name = fr.bag_name(bags[outcome.index])
             results[outcome.index] = outcome.value or {
                 'rows': [fr.failed_row(name, outcome.error)], 'skipped': False}
             progress.advance(name)
+        t_end = time.perf_counter()
         where = runner.describe()
-    elapsed = time.perf_counter() - t0
+    elapsed = _elapsed(t0, t_up, t_end)
     rows = [row for r in results for row in r['rows']]
     cols = {c: [row[c] for row in rows] for c in fr.COLUMNS}
     summary = os.path.join(out_dir, 'summary.csv')
@@ -130,7 +139,7 @@ def run_replay(args: argparse.Namespace) -> int:
         print(f'tirecav fleet replay: {row["status"]}: {row["bag"]}: {what}', file=sys.stderr)
     skipped = sum(1 for r in results if r.get('skipped'))
     failed = sum(1 for r in results if any(row['status'] == fr.FAILED for row in r['rows']))
-    print(f'{len(bags)} bags on {where} in {elapsed:.1f} s: {len(bags) - failed} with '
+    print(f'{len(bags)} bags on {where} in {elapsed}: {len(bags) - failed} with '
           f'output ({skipped} complete already), {failed} failed; '
           f'{sum(1 for row in rows if row["status"] == fr.REJECTED)} rows over '
           '--max-rejected')
@@ -164,6 +173,7 @@ def run_study(args: argparse.Namespace) -> int:
     with _runner(args) as runner, Progress('tirecav fleet study',
                                            [keys[i] for i in order], args.quiet,
                                            unit='model') as progress:
+        t_up = time.perf_counter()
         items = [(jobs[keys[i]].values, args.case, freq.tolist()) for i in order]
         for outcome in runner.run(fs.study_task, items, prefix='tirecav-study'):
             key = keys[order[outcome.index]]
@@ -174,8 +184,9 @@ def run_study(args: argparse.Namespace) -> int:
             else:
                 errors[key] = outcome.error
             progress.advance(f'{len(features) + len(errors)} of {len(keys)}')
+        t_end = time.perf_counter()
         where = runner.describe()
-    elapsed = time.perf_counter() - t0
+    elapsed = _elapsed(t0, t_up, t_end)
     point_keys = [fs.config_key(c) for c in configs]
     base_keys = [fs.config_key(b) for b in bases]
     errs = []
@@ -190,7 +201,7 @@ def run_study(args: argparse.Namespace) -> int:
     fs.plot(png_path, grids, cols, args.case)
     distinct = len({sweeps.structure_key(jobs[k], args.case) for k in keys})
     print(f'{len(points)} points ({len(keys)} models with the baselines) on {where} in '
-          f'{elapsed:.1f} s; structural blocks built {builds} times for {distinct} distinct '
+          f'{elapsed}; structural blocks built {builds} times for {distinct} distinct '
           f'on {len(workers)} worker{"s" if len(workers) != 1 else ""}')
     for point, text in zip(points, errs):
         if text:
