@@ -95,8 +95,11 @@ def cluster(tmp_path_factory):
         procs.append(subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
                                       cwd=str(tmp)))
     sched_file = tmp / 'scheduler.json'
-    start([DASK, 'scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
-           '--scheduler-file', str(sched_file)], 'scheduler')
+    # --dashboard-address: the HTTP server (health, metrics) binds every interface
+    # unless told otherwise, even with --no-dashboard.
+    loopback = ['--host', '127.0.0.1', '--no-dashboard', '--dashboard-address', '127.0.0.1:0']
+    start([DASK, 'scheduler', '--port', '0', *loopback, '--scheduler-file', str(sched_file)],
+          'scheduler')
     deadline = time.monotonic() + TIMEOUT_S
     while not sched_file.exists():
         assert time.monotonic() < deadline, (tmp / 'scheduler.log').read_text()
@@ -106,9 +109,8 @@ def cluster(tmp_path_factory):
     address = json.loads(sched_file.read_text())['address']
     assert address.startswith('tcp://127.0.0.1:')
     for k in range(2):
-        start([DASK, 'worker', address, '--nthreads', '1', '--nworkers', '1', '--host',
-               '127.0.0.1', '--no-dashboard', '--name', f'w{k}', '--local-directory',
-               str(tmp / f'w{k}')], f'worker{k}')
+        start([DASK, 'worker', address, '--nthreads', '1', '--nworkers', '1', *loopback,
+               '--name', f'w{k}', '--local-directory', str(tmp / f'w{k}')], f'worker{k}')
     client = Client(address, set_as_default=False, timeout=TIMEOUT_S)
     client.wait_for_workers(2, timeout=TIMEOUT_S)
     yield address, client, tmp

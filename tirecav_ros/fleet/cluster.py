@@ -6,8 +6,9 @@ it completes, in completion order, with the index of its item:
 
 - ``workers=0``: in this process, one item after the other (the serial reference);
 - ``workers=N`` (default: the CPU count): an embedded ``distributed.LocalCluster`` of N
-  worker processes with one thread each, its scheduler and workers listening on the
-  loopback interface only (127.0.0.1), no dashboard;
+  worker processes with one thread each, its scheduler and workers (and their HTTP
+  servers of health and metrics routes) listening on the loopback interface only
+  (127.0.0.1), no dashboard;
 - ``scheduler=ADDRESS``: an existing Dask cluster (``tcp://host:8786``), started with
   ``dask scheduler`` and ``dask worker ADDRESS`` (docs/fleet.md).
 
@@ -126,10 +127,16 @@ class TaskRunner:
                 raise InputError(f'--scheduler {self.scheduler}: cannot connect '
                                  f'({_describe(exc)})') from None
             return self
+        # Every server on the loopback interface, the HTTP ones (health, metrics) too: on
+        # their own they bind every interface. The workers' logs are silenced: what goes
+        # wrong in a task reaches the caller as its Outcome.
+        loopback = f'{LOCAL_HOST}:0'
         self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                      processes=True, host=LOCAL_HOST,
-                                     dashboard_address=None,
-                                     silence_logs=logging.ERROR)
+                                     dashboard_address=loopback,
+                                     worker_dashboard_address=loopback,
+                                     scheduler_kwargs={'dashboard': False},
+                                     silence_logs=logging.CRITICAL)
         self.client = Client(self._cluster, set_as_default=False)
         return self
 
