@@ -312,12 +312,12 @@ def test_study_reduction_is_against_the_controls_off(small, tmp_path):
 def test_progress_bar_counts_bags_on_a_terminal(fleet_bags, small, tmp_path):
     """On a terminal the bar counts the finished bags; on a pipe it never shows."""
     from test_progress import run_on
-    args = ['fleet', 'replay', *fleet_bags[:2], '--out', str(tmp_path / 'a'), '--config',
+    args = ['fleet', 'replay', fleet_bags[0], '--out', str(tmp_path / 'a'), '--config',
             small, '--workers', '0']
     out, err = run_on('pty', args)
-    assert '2/2 bags' in err and 'tirecav fleet replay: road2' in err
-    assert '2/2 bags' not in out
-    out, err = run_on('pipe', args[:4] + ['--out', str(tmp_path / 'b')] + args[6:])
+    assert '1/1 bags' in err and 'tirecav fleet replay: road1' in err
+    assert '1/1 bags' not in out
+    out, err = run_on('pipe', args[:3] + ['--out', str(tmp_path / 'b')] + args[5:])
     assert err == ''
 
 

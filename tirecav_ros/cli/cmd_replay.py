@@ -28,6 +28,9 @@ output and its summary and exits with status 1.
 one-third-octave band levels in dB re 1 N (IEC 61260-1 base-ten bands), computed by
 :mod:`tirecav_ros.analysis`, with the Welch settings written under the panels; with
 several wheels, one PNG per wheel (``FILE`` with ``_<wheel>`` before the extension).
+
+The work is :func:`replay`, the one code path of a replay: ``tirecav fleet replay`` calls
+it for each of its bags (:mod:`tirecav_ros.fleet.replay`).
 """
 
 import argparse
@@ -182,15 +185,16 @@ def replay(args: argparse.Namespace, setups=None, progress: Optional[Progress] =
         Time marks of the stages [s] (for the summary's timing line).
 
     """
-    if setups is None:
-        setups = _wheel_setups(args)
-    if progress is None:
-        progress = Progress('tirecav replay', (), quiet=True)
     import numpy as np
 
     from tirecav_core.errors import InputError
     from tirecav_core.simulation import Simulator
     from tirecav_ros import bags
+
+    if setups is None:
+        setups = _wheel_setups(args)
+    if progress is None:
+        progress = Progress('tirecav replay', (), quiet=True)
 
     progress.stage('read')
     t0 = time.perf_counter()
