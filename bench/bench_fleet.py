@@ -94,9 +94,11 @@ def main(argv=None) -> int:
               '| CPU of the command (all processes) | CPU per bag |')
         print('|---|---|---|---|---|---|---|---|')
         tasks = {}
+        cpus = {}
         for workers in (0, 1, 2):
             wall, run, start, cpu = _fleet(bags, os.path.join(work, f'out{workers}'), workers)
             tasks[workers] = run
+            cpus[workers] = cpu
             per = args.bags / run / max(1, workers)
             label = '0 (serial)' if workers == 0 else str(workers)
             print(f'| {label} | {wall:.1f} s | {start:.1f} s | {run:.1f} s | '
@@ -107,6 +109,9 @@ def main(argv=None) -> int:
         print(f'per bag: serial {tasks[0] / args.bags:.2f} s, 1 worker '
               f'{tasks[1] / args.bags:.2f} s (cluster cost per bag '
               f'{(tasks[1] - tasks[0]) / args.bags:+.2f} s, first tasks import the package)')
+        print(f'CPU beyond the serial run: 1 worker {cpus[1] - cpus[0]:+.1f} s, 2 workers '
+              f'{cpus[2] - cpus[0]:+.1f} s ({(cpus[2] - cpus[0]) / 2:.1f} s per worker: its '
+              'process, imports and first model, the scheduler and nannies)')
         overhead = _task_overhead(args.noop_tasks)
         print(f'per-task overhead (no-op round trip, 1 warm worker, {args.noop_tasks} tasks): '
               f'{1e3 * overhead:.1f} ms')
