@@ -324,13 +324,15 @@ def test_progress_bar_counts_bags_on_a_terminal(fleet_bags, small, tmp_path):
 @pytest.mark.parametrize('argv,text', [
     (['fleet', 'replay', 'a', '--out', 'x', '--scheduler', 'tcp://127.0.0.1:9'],
      'cannot connect'),
+    (['fleet', 'replay', 'a', '--out', 'x', '--scheduler', 'localhost'],
+     'expected tcp://HOST:PORT'),
     (['fleet', 'replay', 'one/road', 'two/road', '--out', 'x', '--workers', '0'],
      'both write road/'),
     (['fleet', 'study', '--grid', 'tire.width=0.2:0.1', '--out', 'x', '--workers', '0'],
      'NAME=START:STOP:COUNT'),
     (['fleet', 'study', '--grid', 'no.such=1:2:2', '--out', 'x', '--workers', '0'],
      'is not a parameter'),
-], ids=['unreachable-scheduler', 'same-names', 'bad-grid', 'unknown-parameter'])
+], ids=['unreachable-scheduler', 'malformed-address', 'same-names', 'bad-grid', 'unknown-parameter'])
 def test_bad_input_is_one_line_and_exit_2(argv, text, tmp_path, capsys, monkeypatch):
     """Bad options and an unreachable scheduler: one line on stderr, exit status 2."""
     monkeypatch.chdir(tmp_path)

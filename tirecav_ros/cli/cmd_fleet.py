@@ -91,11 +91,11 @@ def _out_dir(path: str) -> str:
     return path
 
 
-def _elapsed(t0: float, t_up: float, t_end: float) -> str:
-    """Return the run's time, and the cluster's start-up when it took any [s]."""
+def _elapsed(t0: float, t_up: float, t_end: float, serial: bool) -> str:
+    """Return the time of the tasks, and the cluster's start-up on a cluster [s]."""
     text = f'{t_end - t_up:.1f} s'
-    return text + (f' (+ {t_up - t0:.1f} s to start or reach the cluster)'
-                   if t_up - t0 >= 0.05 else '')
+    return text if serial else text + f' (+ {t_up - t0:.1f} s to start or reach the cluster)'
+
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -127,7 +127,7 @@ def run_replay(args: argparse.Namespace) -> int:
             progress.advance(name)
         t_end = time.perf_counter()
         where = runner.describe()
-    elapsed = _elapsed(t0, t_up, t_end)
+        elapsed = _elapsed(t0, t_up, t_end, runner.serial)
     rows = [row for r in results for row in r['rows']]
     cols = {c: [row[c] for row in rows] for c in fr.COLUMNS}
     summary = os.path.join(out_dir, 'summary.csv')
@@ -186,7 +186,7 @@ def run_study(args: argparse.Namespace) -> int:
             progress.advance(f'{len(features) + len(errors)} of {len(keys)}')
         t_end = time.perf_counter()
         where = runner.describe()
-    elapsed = _elapsed(t0, t_up, t_end)
+        elapsed = _elapsed(t0, t_up, t_end, runner.serial)
     point_keys = [fs.config_key(c) for c in configs]
     base_keys = [fs.config_key(b) for b in bases]
     errs = []

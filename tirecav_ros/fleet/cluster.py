@@ -30,6 +30,8 @@ from tirecav_core.errors import InputError, ParameterError
 
 #: Loopback only: an embedded cluster never listens beyond this machine.
 LOCAL_HOST = '127.0.0.1'
+#: Address schemes of a scheduler in another process.
+NETWORK_SCHEMES = ('tcp', 'tls', 'ws', 'wss')
 #: How long connecting to ``--scheduler`` may take before the run is refused [s].
 CONNECT_TIMEOUT_S = 10.0
 
@@ -66,6 +68,25 @@ def worker_name() -> str:
         return str(get_worker().address)
     except (ImportError, ValueError):
         return 'local'
+
+
+def check_address(address: str) -> None:
+    """
+    Refuse a scheduler address that is not ``tcp://HOST:PORT`` (or tls, ws, wss).
+
+    A malformed address is refused before a client is made: a client that fails to parse
+    it lingers and waits 20 s at exit.
+    """
+    from distributed.comm.addressing import parse_address, parse_host_port
+    try:
+        scheme, location = parse_address(address)
+        if scheme not in NETWORK_SCHEMES:
+            raise ValueError(f'scheme {scheme}:// is not one of '
+                             f'{", ".join(s + "://" for s in NETWORK_SCHEMES)}')
+        parse_host_port(location)
+    except ValueError as exc:
+        raise ParameterError('--scheduler', f'expected tcp://HOST:PORT, got {address!r} '
+                             f'({exc})') from None
 
 
 def _describe(exc: BaseException) -> str:
@@ -120,6 +141,7 @@ class TaskRunner:
             return self
         from distributed import Client, LocalCluster
         if self.scheduler is not None:
+            check_address(self.scheduler)
             try:
                 self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S,
                                      set_as_default=False)
