@@ -332,7 +332,8 @@ def test_progress_bar_counts_bags_on_a_terminal(fleet_bags, small, tmp_path):
      'NAME=START:STOP:COUNT'),
     (['fleet', 'study', '--grid', 'no.such=1:2:2', '--out', 'x', '--workers', '0'],
      'is not a parameter'),
-], ids=['unreachable-scheduler', 'malformed-address', 'same-names', 'bad-grid', 'unknown-parameter'])
+], ids=['unreachable-scheduler', 'malformed-address', 'same-names', 'bad-grid',
+        'unknown-parameter'])
 def test_bad_input_is_one_line_and_exit_2(argv, text, tmp_path, capsys, monkeypatch):
     """Bad options and an unreachable scheduler: one line on stderr, exit status 2."""
     monkeypatch.chdir(tmp_path)
