@@ -221,6 +221,22 @@ def test_second_run_skips_complete_bags_only(serial, fleet_bags, small, tmp_path
         _same_tree(out / name, serial / name)
 
 
+def test_what_a_dead_attempt_left_is_replaced(serial, fleet_bags, small, tmp_path):
+    """A half-written temporary and an output without its record are redone; others stay."""
+    out = tmp_path / 'fleet'
+    (out / '.road1.abcd1234.partial').mkdir(parents=True)   # the bag writer's, cut short
+    (out / '.road1.abcd1234.partial' / 'road1.mcap').write_bytes(b'\x89MCAP0\r\n')
+    (out / 'road1').mkdir()                                 # renamed, record not written
+    (out / 'road1' / 'metadata.yaml').write_text('not a bag')
+    other = out / '.road1.v2.abcd1234.partial'              # another bag's, in flight
+    other.mkdir()
+    assert main(['fleet', 'replay', fleet_bags[0], '--out', str(out), '--config', small,
+                 '--workers', '0', '--quiet']) == 0
+    _same_tree(out / 'road1', serial / 'road1')
+    assert sorted(os.listdir(out)) == ['.road1.v2.abcd1234.partial', 'road1', 'road1.json',
+                                       'summary.csv']
+
+
 def test_worker_killed_mid_run_loses_no_result(cluster, serial, fleet_bags, small, tmp_path):
     """SIGKILL a worker with a task in flight: the run completes, equal to the serial one."""
     address, client, logs = cluster

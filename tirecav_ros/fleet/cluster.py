@@ -32,6 +32,8 @@ from tirecav_core.errors import InputError, ParameterError
 LOCAL_HOST = '127.0.0.1'
 #: Address schemes of a scheduler in another process.
 NETWORK_SCHEMES = ('tcp', 'tls', 'ws', 'wss')
+#: Dask configuration of the embedded cluster's workers: no sampling profiler.
+PROFILER_OFF = {'distributed.worker.profile.enabled': False}
 #: How long connecting to ``--scheduler`` may take before the run is refused [s].
 CONNECT_TIMEOUT_S = 10.0
 
@@ -153,12 +155,16 @@ class TaskRunner:
         # their own they bind every interface. The workers' logs are silenced: what goes
         # wrong in a task reaches the caller as its Outcome.
         loopback = f'{LOCAL_HOST}:0'
-        self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                     processes=True, host=LOCAL_HOST,
-                                     dashboard_address=loopback,
-                                     worker_dashboard_address=loopback,
-                                     scheduler_kwargs={'dashboard': False},
-                                     silence_logs=logging.CRITICAL)
+        import dask
+        # The workers' sampling profiler (every 10 ms) cost about 0.3 s of CPU per bag
+        # (bench_fleet); nothing here reads its profiles. The nannies pass the setting on.
+        with dask.config.set(PROFILER_OFF):
+            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                         processes=True, host=LOCAL_HOST,
+                                         dashboard_address=loopback,
+                                         worker_dashboard_address=loopback,
+                                         scheduler_kwargs={'dashboard': False},
+                                         silence_logs=logging.CRITICAL)
         self.client = Client(self._cluster, set_as_default=False)
         return self
 

@@ -51,6 +51,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from typing import Any, Dict, List, Optional, Sequence
@@ -153,9 +154,11 @@ def _write_record(path: str, record: dict) -> None:
 
 def _remove_leftovers(out_dir: str, name: str) -> None:
     """Remove a bag's output, record and temporary files left by an earlier attempt."""
+    # The temporaries of the bag writer and of the record: '.NAME.' or '.NAME.json.', the
+    # eight characters of tempfile, '.partial' (not those of a bag named NAME.other).
+    temporary = re.compile(rf'\.{re.escape(name)}(\.json)?\.[a-z0-9_]{{8}}\.partial')
     for entry in os.listdir(out_dir):
-        if entry in (name, name + '.json') or (
-                entry.startswith(f'.{name}.') and entry.endswith('.partial')):
+        if entry in (name, name + '.json') or temporary.fullmatch(entry):
             path = os.path.join(out_dir, entry)
             if os.path.isdir(path) and not os.path.islink(path):
                 shutil.rmtree(path, ignore_errors=True)
