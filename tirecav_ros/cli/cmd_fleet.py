@@ -100,8 +100,8 @@ def _elapsed(t0: float, t_up: float, t_end: float, serial: bool) -> str:
 
 def run_replay(args: argparse.Namespace) -> int:
     """Replay every bag; write the summary; return the exit status."""
+    from tirecav_ros.cli.common import write_csv
     from tirecav_ros.fleet import replay as fr
-    from tirecav_ros.fleet.study import write_table
 
     if not 0.0 <= args.max_rejected <= 1.0:
         raise ParameterError('--max-rejected', f'expected a share in [0, 1], got '
@@ -131,7 +131,7 @@ def run_replay(args: argparse.Namespace) -> int:
     rows = [row for r in results for row in r['rows']]
     cols = {c: [row[c] for row in rows] for c in fr.COLUMNS}
     summary = os.path.join(out_dir, 'summary.csv')
-    write_table(summary, cols)
+    write_csv(summary, cols, atomic=True)
     bad = [row for row in rows if row['status'] != fr.OK]
     for row in bad:
         what = row['error'] or (f'{row["rejected"]} of {row["samples"]} road samples '
@@ -139,7 +139,8 @@ def run_replay(args: argparse.Namespace) -> int:
         print(f'tirecav fleet replay: {row["status"]}: {row["bag"]}: {what}', file=sys.stderr)
     skipped = sum(1 for r in results if r.get('skipped'))
     failed = sum(1 for r in results if any(row['status'] == fr.FAILED for row in r['rows']))
-    print(f'{len(bags)} bags on {where} in {elapsed}: {len(bags) - failed} with '
+    print(f'{len(bags)} bag{"s" if len(bags) != 1 else ""} on {where} in {elapsed}: '
+          f'{len(bags) - failed} with '
           f'output ({skipped} complete already), {failed} failed; '
           f'{sum(1 for row in rows if row["status"] == fr.REJECTED)} rows over '
           '--max-rejected')
@@ -150,7 +151,7 @@ def run_replay(args: argparse.Namespace) -> int:
 def run_study(args: argparse.Namespace) -> int:
     """Evaluate every point of the sweep; write the table and the figure."""
     from tirecav_core import sweeps
-    from tirecav_ros.cli.common import frequency_grid, load_config
+    from tirecav_ros.cli.common import frequency_grid, load_config, write_csv
     from tirecav_ros.fleet import study as fs
 
     config = load_config(args)
@@ -197,7 +198,7 @@ def run_study(args: argparse.Namespace) -> int:
                     [features.get(k) for k in base_keys], errs)
     csv_path = os.path.join(out_dir, 'study.csv')
     png_path = os.path.join(out_dir, 'study.png')
-    fs.write_table(csv_path, cols)
+    write_csv(csv_path, cols, atomic=True)
     fs.plot(png_path, grids, cols, args.case)
     distinct = len({sweeps.structure_key(jobs[k], args.case) for k in keys})
     print(f'{len(points)} points ({len(keys)} models with the baselines) on {where} in '

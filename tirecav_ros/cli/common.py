@@ -93,15 +93,34 @@ def write_json(data: Any, path: str = '-') -> None:
         f.write(text + '\n')
 
 
-def write_csv(path: str, columns: Dict[str, Sequence]) -> None:
-    """Write equal-length columns to a CSV file with a header row."""
+def write_csv(path: str, columns: Dict[str, Sequence], atomic: bool = False) -> None:
+    """
+    Write equal-length columns to a CSV file with a header row.
+
+    ``atomic``: write a hidden temporary file beside ``path`` and rename it into place, so
+    that a reader (or a run killed half-way) never sees a partial file.
+    """
+    import tempfile
     ensure_parent(path)
     names = list(columns)
-    with open(path, 'w', newline='', encoding='utf-8') as f:
-        writer = csv.writer(f)
-        writer.writerow(names)
-        for row in zip(*(columns[n] for n in names)):
-            writer.writerow([f'{v:.10g}' if isinstance(v, float) else v for v in row])
+    target = path
+    if atomic:
+        fd, path = tempfile.mkstemp(prefix='.' + os.path.basename(target) + '.',
+                                    suffix='.partial', dir=os.path.dirname(
+                                        os.path.abspath(target)))
+        os.close(fd)
+    try:
+        with open(path, 'w', newline='', encoding='utf-8') as f:
+            writer = csv.writer(f)
+            writer.writerow(names)
+            for row in zip(*(columns[n] for n in names)):
+                writer.writerow([f'{v:.10g}' if isinstance(v, float) else v for v in row])
+        if atomic:
+            os.replace(path, target)
+    except BaseException:
+        if atomic:
+            os.unlink(path)
+        raise
 
 
 def pyplot():

@@ -78,19 +78,6 @@ def table(grids, points: Sequence[dict], features: Sequence[dict],
     return cols
 
 
-def write_table(path: str, cols: Dict[str, list]) -> None:
-    """Write the columns to ``path`` atomically (temporary file renamed)."""
-    from tirecav_ros.cli.common import write_csv
-    fd, tmp = tempfile.mkstemp(prefix='.study.', suffix='.partial', dir=os.path.dirname(path))
-    os.close(fd)
-    try:
-        write_csv(tmp, cols)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def plot(path: str, grids, cols: Dict[str, list], case: str) -> None:
     """
     Write the figure: the reductions and peak frequencies against the first grid.
