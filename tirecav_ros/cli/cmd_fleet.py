@@ -97,7 +97,6 @@ def _elapsed(t0: float, t_up: float, t_end: float, serial: bool) -> str:
     return text if serial else text + f' (+ {t_up - t0:.1f} s to start or reach the cluster)'
 
 
-
 def run_replay(args: argparse.Namespace) -> int:
     """Replay every bag; write the summary; return the exit status."""
     from tirecav_ros.cli.common import write_csv
