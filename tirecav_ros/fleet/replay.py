@@ -30,7 +30,7 @@ file system's time resolution is not noticed.
 ``cavity_band_db``, ``cavity_peak_hz``
     The cavity band is the window of the design studies, +-15 % of f_010, the (0,1,0)
     frequency of the rigid cavity of the wheel's configuration
-    (:func:`tirecav_core.studies.window`, about 190-255 Hz for the default tire). The
+    (:func:`tirecav_core.studies.window`, 186.8-252.7 Hz for the default tire). The
     PSD of F_z is Welch's (:func:`tirecav_ros.analysis.welch_psd`: Hann, segments of the
     largest power of two <= N / 4 and <= 4096 samples, 50 % overlap, mean removed) at
     the rate ``(N - 1) / (t_N - t_1)`` of the published samples; the level is that PSD
