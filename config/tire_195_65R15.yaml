@@ -46,6 +46,8 @@
       cavity_fmax_hz: 1500.0  # Keep acoustic cavity modes below this frequency [Hz]
       cavity_max_circ_order: 12  # Largest circumferential order p of cavity modes
       contact_points: 24  # Gauss points across the contact patch (circumferential)
+    rolling:
+      speed: 0.0  # Forward speed V: the tire turns at V over the effective rolling radius (band and cavity air in the space-fixed frame; 0: standstill) [m/s]
     output:
       rim_pressure_path: true  # Add the cavity pressure on the rim to the spindle wrench
       wheel_side: left  # Side of the car: right mirrors the tire across the x-z plane (fy, mx, mz negated)

@@ -234,6 +234,10 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        'Largest circumferential order p of cavity modes', low=0, high=200),
     _p('model.contact_points', 'int', 24, '-',
        'Gauss points across the contact patch (circumferential)', low=2, high=400),
+    # Rolling (docs/model.md 10).
+    _p('rolling.speed', 'float', 0.0, 'm/s',
+       'Forward speed V: the tire turns at V over the effective rolling radius (band and '
+       'cavity air in the space-fixed frame; 0: standstill)', low=-100.0, high=100.0),
     # Outputs.
     _p('output.rim_pressure_path', 'bool', True, '-',
        'Add the cavity pressure on the rim to the spindle wrench'),
@@ -749,6 +753,25 @@ class AcousticDampingParameters:
 
 
 @dataclass(frozen=True)
+class RollingParameters:
+    """
+    The rolling tire (``docs/model.md`` 10).
+
+    Attributes
+    ----------
+    speed : float
+        Forward speed V [m/s]; the wheel turns at ``Omega = V / r_e`` [rad/s] about +y
+        (positive rolling forward), r_e the effective rolling radius.
+
+    """
+
+    speed: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_fields(self, 'rolling.')
+
+
+@dataclass(frozen=True)
 class ModelConfig:
     """
     Complete, validated configuration of the model (and of the node).
@@ -766,6 +789,7 @@ class ModelConfig:
     acoustic_damping: AcousticDampingParameters
     rim_pressure_path: bool
     wheel_side: str
+    rolling: RollingParameters
     values: Mapping = field(repr=False, compare=False)
 
     @classmethod
@@ -803,6 +827,7 @@ class ModelConfig:
                                     flat),
             rim_pressure_path=flat['output.rim_pressure_path'],
             wheel_side=flat['output.wheel_side'],
+            rolling=_build(RollingParameters, 'rolling.', flat),
             values=MappingProxyType(flat),
         )
 
