@@ -154,6 +154,9 @@ class CavityBlock:
         Uniform pressure per unit input from the held patch's volume change [Pa/m], in
         the builder's input order: ``P_0 = -gas_stiffness (s0 . q) + uniform_input . u``
         (zeros for the free tire).
+    coupling : ndarray, shape (n_dyn, n_cav_dyn)
+        ``S_jk = int psi_k w_j dS`` of the dynamic structural coordinates and the
+        dynamic cavity modes [m^2] (the convective terms of ``rolling.py`` use it).
 
     """
 
@@ -164,6 +167,7 @@ class CavityBlock:
     uniform_output: NDArray
     volume: float
     uniform_input: NDArray = None
+    coupling: NDArray = None
 
 
 @functools.lru_cache(maxsize=8)
@@ -264,7 +268,8 @@ def add_cavity(builder: Builder, structure: Structure, config: ModelConfig, case
     k0 = int(np.flatnonzero(static)[0])
     return CavityBlock(modes=modes, dynamic=cav, gas_stiffness=rc2 / modes.norm[k0],
                        s0=S_dyn[:, k0].copy(), uniform_output=R[:, k0].copy(),
-                       volume=float(modes.norm[k0]), uniform_input=uniform_input)
+                       volume=float(modes.norm[k0]), uniform_input=uniform_input,
+                       coupling=S_d)
 
 
 #: Liner quadrature of the loaded-cavity perturbation: equispaced angles, Gauss points

@@ -59,6 +59,8 @@ class TireModel:
         ``StaticContact`` for the deformed case.
     preload : ndarray, shape (6,)
         Static wrench on the hub from the static contact (zero for the free tire).
+    spin_rad_s : float
+        Omega = rolling.speed / r_e [rad/s] the band and the air turn at (0 standing).
 
     """
 
@@ -70,6 +72,7 @@ class TireModel:
     cavity: Optional[object]
     contact: Optional[object]
     preload: NDArray
+    spin_rad_s: float = 0.0
 
     @property
     def static_depth(self) -> float:
@@ -165,7 +168,7 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         preload = contact.preload
     builder.add_input('structure', 'hub', acceleration=structure.dynamic_load(-gamma_z))
 
-    cavity = None
+    cavity = block = None
     if config.cavity.enabled:
         from tirecav_core.coupling import add_cavity
         block = add_cavity(builder, structure, config, case,
@@ -175,6 +178,12 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         if config.secondary_cavities.enabled:
             from tirecav_core.secondary import add_secondary_cavities
             add_secondary_cavities(builder, block, config, wheel_angle_rad)
+    spin = 0.0
+    if config.rolling.speed != 0.0:
+        # The turning band and air in the space-fixed frame (docs/model.md 10).
+        from tirecav_core.rolling import add_rotation, spin_rate
+        spin = spin_rate(config, contact)
+        add_rotation(builder, structure, config, spin, block)
 
     _add_residual_modes(builder, structure, acc_loads, tire.loss_factor, eta_out)
     system = builder.build()
@@ -184,7 +193,7 @@ def build_model(config: Optional[ModelConfig] = None, case: str = 'deformed',
         system = system.pruned()
     return TireModel(config=config, case=case, wheel_angle_rad=float(wheel_angle_rad),
                      system=system, structure=structure, cavity=cavity, contact=contact,
-                     preload=preload)
+                     preload=preload, spin_rad_s=spin)
 
 
 def release_depth(config: ModelConfig) -> float:

@@ -1,0 +1,213 @@
+"""
+The rolling tire: the band and the cavity air turn with the wheel (``docs/model.md`` 10).
+
+The wheel turns at ``Omega = V / r_e`` [rad/s] about +y (positive rolling forward, a
+material point moves from theta to theta + Omega t; ``docs/architecture.md``), r_e the
+effective rolling radius. Band and air are described in the space-fixed (Eulerian)
+frame, so that the contact patch, the road inputs and the hub outputs stay
+time-invariant; every time derivative of a material quantity becomes the material
+derivative ``D = d/dt + Omega d/dtheta``.
+
+Band. The velocity of the material point now at (x, theta) is ``D r + Omega a e_th``
+with r the displacement vector field (components u, v, w) and ``d/dtheta`` its
+derivative as a vector (the basis turns: components ``(u_th, v_th + w, w_th - v)``).
+The kinetic energy ``(1/2) int rho h |D r + Omega a e_th|^2 dA`` of the mass-normalised
+modes phi_j gives, by Lagrange's equations (Meirovitch, *Methods of Analytical
+Dynamics*, 1970, sec. 4.4 on gyroscopic systems; Huang and Soedel, J. Sound Vib. 115(2),
+1987, 253-274, in the rotating frame)::
+
+    q'' + 2 Omega S q' + (K - Omega^2 K_w + N_0 K_N) q = f
+    S_ij = int rho h phi_i . d(phi_j)/dtheta dA            (skew: gyroscopic, Coriolis)
+    K_w_ij = int rho h d(phi_i)/dtheta . d(phi_j)/dtheta dA   (centrifugal softening)
+    K_N_ij = int (w_i,th - v_i)(w_j,th - v_j) / a^2 dA      (hoop prestress N_0)
+
+``d/dtheta`` maps a mode of order (m, n) onto the other family of the same (m, n), so S
+couples cos and sin families (and the v-w branches) of one (m, n) only. The steady
+centrifugal load ``rho h a Omega^2`` expands the band; the hoop carries the part
+``N_0 = rho h a^2 Omega^2 k_hoop / (k_hoop + k_found)`` (k_hoop = E h / ((1 - nu^2)
+a^2), k_found the axisymmetric foundation and pressure stiffness per area of the m = 0,
+n = 0 ring mode; the pinned band of the seed takes the free-ring value
+``rho h a^2 Omega^2``), whose second-order potential ``N_0 ((w_th - v) / a)^2 / 2``
+stiffens the band (Huang and Soedel's initial hoop tension). A rigid translation has
+``d/dtheta = 0``: no Coriolis, no centrifugal term, no prestress.
+
+Air (rigid walls): solid-body rotation with the wheel, the convected wave equation
+``D^2 p = c^2 lap p`` (Kindt et al., Tire Sci. Technol. 41(4), 2013, 248-260; Feng and
+Gu, SAE 2009-01-2104). In the cavity modes psi_k (``cavity.py``) with
+``A_kl = int psi_k d(psi_l)/dtheta dV`` (skew, pairs the cos and sin orientations of one
+(q, p, l)) the modal equations gain ``(2 Omega A P' - Omega^2 p^2 N P) / (rho c^2)``;
+for the pair of order p the fixed-frame frequencies are ``omega_k -+ p Omega``.
+The wall condition ``dp/dn = -rho D^2 w`` (the air sees the liner's normal velocity
+``D w``) turns the coupling ``S^T q''`` into ``S^T q'' + 2 Omega T^T q' + Omega^2 U^T q``
+with ``T_jk = int psi_k w_j,th dS = -int psi_k,th w_j dS`` and
+``U_jk = int psi_k w_j,thth dS = -p_k^2 S_jk``; the pressure load on the band is
+unchanged (the pressure at a fixed point acts on the material there). The Coriolis force
+on the air (``2 Omega x u``, radial for the circumferential motion of the p-modes) is
+balanced by a radial pressure gradient across the narrow annulus and is not carried.
+
+Not modelled: the convection of the patch's constraint field (its inertia terms are
+input-rate terms of order ``Omega theta_p^-1`` against omega), the loss in the material
+frame (the loss factors act on the fixed-frame motion), the Coriolis force on the air,
+the convection of the tube mouths' volume flow.
+"""
+
+from __future__ import annotations
+
+from typing import Tuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from tirecav_core.assembly import Builder
+from tirecav_core.cavity import CavityModes
+from tirecav_core.parameters import ModelConfig, TireParameters
+from tirecav_core.shell import dm_matrix, ShellModes, sliding_edges
+
+
+def rolling_radius(config: ModelConfig, contact=None) -> float:
+    """
+    Return the effective rolling radius r_e [m].
+
+    ``a - h_bar / 3`` on the road (``road.rolling_radius``; h_bar the static depth the
+    contact found), the band radius a for the free tire.
+    """
+    from tirecav_core.road import rolling_radius as _r_e
+    a = config.tire.outer_radius
+    if contact is None:
+        return float(a)
+    return float(_r_e(a, contact.static_depth))
+
+
+def spin_rate(config: ModelConfig, contact=None) -> float:
+    """Return Omega = rolling.speed / r_e [rad/s] (positive rolling forward)."""
+    return float(config.rolling.speed) / rolling_radius(config, contact)
+
+
+def _derivative_amplitudes(modes: ShellModes) -> Tuple[NDArray, NDArray, NDArray, NDArray]:
+    """
+    Return (U', V', W', sign) of ``d(phi_j)/dtheta`` as a field of the other family.
+
+    Family cos (``u = U cos, v = V sin, w = W cos``): ``d/dtheta`` gives
+    ``u = -n U sin``, ``v_th + w = (n V + W) cos``, ``w_th - v = -(n W + V) sin``, the sin
+    family's shape with ``(U', V', W') = -(n U, n V + W, n W + V)``; family sin gives the
+    cos family's shape with ``+(n U, n V + W, n W + V)``. n = 0 is included (the
+    axisymmetric (U, W) motion maps onto a torsion-shaped field and back).
+    """
+    n = modes.n.astype(float)
+    sign = np.where(modes.family == 0, -1.0, 1.0)
+    return (sign * n * modes.U, sign * (n * modes.V + modes.W),
+            sign * (n * modes.W + modes.V), sign)
+
+
+def shell_rotation_matrices(modes: ShellModes) -> Tuple[NDArray, NDArray, NDArray]:
+    """
+    Return (S, K_w, K_N) on a set of mass-normalised shell modes.
+
+    Returns
+    -------
+    S : ndarray, shape (n, n)
+        ``int rho h phi_i . d(phi_j)/dtheta dA`` [1/rad], skew-symmetric.
+    K_w : ndarray, shape (n, n)
+        ``int rho h d(phi_i)/dtheta . d(phi_j)/dtheta dA`` [1/rad^2], symmetric.
+    K_N : ndarray, shape (n, n)
+        ``int (w_i,th - v_i)(w_j,th - v_j) / a^2 dA`` [1/(kg N/m)]: stiffness per unit
+        hoop prestress [N/m].
+
+    """
+    t = modes.tire
+    a = t.outer_radius
+    mu = t.density * t.thickness
+    circ = np.where(modes.n == 0, 2.0 * np.pi, np.pi)
+    c = mu * a * circ * modes.axial_mass()            # int rho h (factor)^2 dA per mode
+    Ud, Vd, Wd, _ = _derivative_amplitudes(modes)
+    same = (modes.m[:, None] == modes.m[None, :]) & (modes.n[:, None] == modes.n[None, :])
+    other = same & (modes.family[:, None] != modes.family[None, :])
+    alike = same & (modes.family[:, None] == modes.family[None, :])
+    S = np.where(other, c[None, :] * (np.outer(modes.U, Ud) + np.outer(modes.V, Vd)
+                                      + np.outer(modes.W, Wd)), 0.0)
+    K_w = np.where(alike, c[None, :] * (np.outer(Ud, Ud) + np.outer(Vd, Vd)
+                                        + np.outer(Wd, Wd)), 0.0)
+    K_N = np.where(alike, (c / mu)[None, :] * np.outer(Wd, Wd) / a ** 2, 0.0)
+    return S, K_w, K_N
+
+
+def hoop_prestress(tire: TireParameters, omega_rot: float) -> float:
+    """
+    Return the centrifugal hoop prestress N_0 [N/m] of the band turning at omega_rot.
+
+    The steady load ``rho h a Omega^2`` per area is shared by the hoop stiffness
+    ``E h / ((1 - nu^2) a^2)`` and the rest of the axisymmetric ring mode's stiffness
+    (sidewall foundation, follower pressure); the seed's pinned band takes the free-ring
+    value ``rho h a^2 Omega^2``.
+    """
+    a, nu = tire.outer_radius, tire.poisson_ratio
+    load = tire.density * tire.thickness * a ** 2 * omega_rot ** 2
+    if not sliding_edges(tire):
+        return float(load)
+    unit = tire.youngs_modulus * tire.thickness / ((1.0 - nu ** 2) * a ** 2)
+    ring = float(dm_matrix(tire, 0, 0)[2, 2]) * unit     # n = 0, m = 0 stiffness per area
+    return float(load * unit / ring)
+
+
+def cavity_rotation_matrices(cav: CavityModes) -> Tuple[NDArray, NDArray]:
+    """
+    Return (A, R) of the cavity modes.
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        ``int psi_k d(psi_l)/dtheta dV`` [m^3], skew-symmetric.
+    R : ndarray, shape (n, n)
+        ``d(psi_l)/dtheta = sum_k R_kl psi_k``: ``-p`` from cos to sin, ``+p`` from sin to
+        cos, within one (q, p, l).
+
+    """
+    same = ((cav.q[:, None] == cav.q[None, :]) & (cav.p[:, None] == cav.p[None, :])
+            & (cav.l[:, None] == cav.l[None, :])
+            & (cav.orientation[:, None] != cav.orientation[None, :]) & (cav.p[None, :] > 0))
+    sign = np.where(cav.orientation == 0, -1.0, 1.0)
+    R = np.where(same, (sign * cav.p)[None, :], 0.0)
+    return cav.norm[:, None] * R, R
+
+
+def add_rotation(builder: Builder, structure, config: ModelConfig, omega_rot: float,
+                 cavity_block=None) -> None:
+    """
+    Add the gyroscopic, centrifugal and convective terms of the turning tire.
+
+    Parameters
+    ----------
+    builder : Builder
+        Holds the blocks ``structure`` and (if coupled) ``cavity``.
+    structure : Structure
+        The structural block (retained modes and the dynamic coordinates ``phi``).
+    config : ModelConfig
+        Tire and gas.
+    omega_rot : float
+        Omega [rad/s].
+    cavity_block : CavityBlock, optional
+        What ``coupling.add_cavity`` added (None: in vacuo).
+
+    """
+    if omega_rot == 0.0:
+        return
+    S, K_w, K_N = shell_rotation_matrices(structure.retained)
+    phi = structure.phi
+    n0 = hoop_prestress(config.tire, omega_rot)
+    builder.couple('C', 'structure', 'structure', 2.0 * omega_rot * (phi.T @ S @ phi))
+    builder.couple('K', 'structure', 'structure',
+                   phi.T @ (n0 * K_N - omega_rot ** 2 * K_w) @ phi)
+    if cavity_block is None:
+        return
+    cav = cavity_block.dynamic
+    gas = config.cavity
+    rc2 = gas.density * gas.speed_of_sound ** 2
+    A, R = cavity_rotation_matrices(cav)
+    builder.couple('C', 'cavity', 'cavity', 2.0 * omega_rot * A / rc2)
+    builder.couple('K', 'cavity', 'cavity',
+                   np.diag(-(omega_rot * cav.p) ** 2 * cav.norm / rc2))
+    S_d = cavity_block.coupling                                  # (n_dyn, n_cav)
+    T = -S_d @ R                                                 # int psi_k w_j,th dS
+    U = -S_d * (cav.p ** 2)[None, :]                             # int psi_k w_j,thth dS
+    builder.couple('C', 'cavity', 'structure', 2.0 * omega_rot * T.T)
+    builder.couple('K', 'cavity', 'structure', omega_rot ** 2 * U.T)
