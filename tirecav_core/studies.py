@@ -608,3 +608,173 @@ def run_study(name: str, config: Optional[ModelConfig] = None, case: str = 'free
         curves.append(_curve(s.label, s.value, _Response(system), freq_hz, f010, center, td))
     return StudyResult(name=name, case=case, freq_hz=freq_hz, f010_hz=f010,
                        baseline=baseline, curves=tuple(curves), notes=notes)
+
+
+# --------------------------------------------------------------------------------------
+# Speed study: the peaks of the rolling tire against speed (issue 11, docs/model.md 10).
+
+#: Default speeds of ``tirecav study speed`` [km/h].
+SPEEDS_KMH = tuple(float(v) for v in range(0, 131, 10))
+#: Band of the structural peaks of the speed study [Hz] (the n = 1 ring modes).
+STRUCTURAL_BAND_HZ = (30.0, 150.0)
+#: Peaks kept per band and speed: the split pair of the cavity, the ring modes' pairs.
+CAVITY_PEAKS = 2
+STRUCTURAL_PEAKS = 4
+#: A refined peak is located to this tolerance [Hz] (bounded scalar search).
+PEAK_XTOL_HZ = 1e-3
+
+
+def frf_peaks(system, inp: str, out: str, lo: float, hi: float, count: int,
+              df: float = 0.5) -> List[Tuple[float, float]]:
+    """
+    Return the ``count`` largest local maxima of ``|out / inp|`` in [lo, hi], refined.
+
+    Dense solves (``AssembledSystem.frf(method='direct')``) on a grid of step ``df``
+    locate the local maxima (:func:`local_maxima`); a bounded scalar search within one
+    step either side refines each to :data:`PEAK_XTOL_HZ`. Direct solves, not one
+    eigen-decomposition: with the gyroscopic damping the eigen path needs the first-order
+    form (twice the size, eight times the cost), more than a few hundred solves.
+
+    Returns
+    -------
+    list of (float, float)
+        (frequency [Hz], |H|) sorted by frequency.
+
+    """
+    from scipy.optimize import minimize_scalar
+    grid = np.arange(lo, hi + 0.5 * df, df)
+
+    def mag(f):
+        f = np.atleast_1d(f)
+        return np.abs(system.frf(f, inputs=[inp], outputs=[out], method='direct')[:, 0, 0])
+
+    level = mag(grid)
+    peaks = sorted(local_maxima(grid, level), key=lambda p: -p[1])[:count]
+    out_peaks = []
+    for f0, _ in peaks:
+        res = minimize_scalar(lambda f: -mag(f)[0], bounds=(f0 - df, f0 + df),
+                              method='bounded', options={'xatol': PEAK_XTOL_HZ})
+        out_peaks.append((float(res.x), float(-res.fun)))
+    return sorted(out_peaks)
+
+
+@dataclass(frozen=True)
+class SpeedPoint:
+    """
+    The peaks of one speed.
+
+    Attributes
+    ----------
+    speed_kmh : float
+        Speed [km/h].
+    rotation_hz : float
+        f_rot = Omega / (2 pi) [Hz].
+    cavity : tuple of (float, float)
+        (frequency [Hz], |H|) of the largest local maxima in the cavity band.
+    structural : tuple of (float, float)
+        The same in the structural band.
+
+    """
+
+    speed_kmh: float
+    rotation_hz: float
+    cavity: Tuple[Tuple[float, float], ...]
+    structural: Tuple[Tuple[float, float], ...]
+
+    @property
+    def cavity_separation_hz(self) -> Optional[float]:
+        """Return the spacing of the two cavity peaks [Hz] (None with fewer than two)."""
+        if len(self.cavity) < 2:
+            return None
+        return self.cavity[-1][0] - self.cavity[0][0]
+
+
+@dataclass(frozen=True)
+class SpeedStudy:
+    """
+    The cavity and structural peaks of one spindle channel against speed.
+
+    Attributes
+    ----------
+    case, inp, out : str
+        Tire case, input and output channel.
+    f010_hz : float
+        The rigid-wall (0,1,0) frequency of the standing tire [Hz].
+    cavity_band_hz, structural_band_hz : tuple of float
+        The bands searched [Hz].
+    points : tuple of SpeedPoint
+        One per speed, in the order given.
+
+    """
+
+    case: str
+    inp: str
+    out: str
+    f010_hz: float
+    cavity_band_hz: Tuple[float, float]
+    structural_band_hz: Tuple[float, float]
+    points: Tuple[SpeedPoint, ...]
+
+    def summary(self) -> Dict[str, Any]:
+        """Return a JSON-ready summary."""
+        return {
+            'case': self.case, 'input': self.inp, 'output': self.out,
+            'f010_hz': self.f010_hz, 'cavity_band_hz': list(self.cavity_band_hz),
+            'structural_band_hz': list(self.structural_band_hz),
+            'points': [{'speed_kmh': p.speed_kmh, 'rotation_hz': p.rotation_hz,
+                        'cavity_hz': [f for f, _ in p.cavity],
+                        'cavity_abs': [v for _, v in p.cavity],
+                        'cavity_separation_hz': p.cavity_separation_hz,
+                        'structural_hz': [f for f, _ in p.structural],
+                        'structural_abs': [v for _, v in p.structural]}
+                       for p in self.points]}
+
+
+def speed_study(config: Optional[ModelConfig] = None, case: str = 'deformed',
+                speeds_kmh: Sequence[float] = SPEEDS_KMH, inp: Optional[str] = None,
+                out: str = 'fz', df: float = 0.5,
+                structural_band_hz: Tuple[float, float] = STRUCTURAL_BAND_HZ,
+                progress=None) -> SpeedStudy:
+    """
+    Return the peaks of ``|out / inp|`` of the rolling tire at each speed.
+
+    Parameters
+    ----------
+    config : ModelConfig, optional
+        Configuration (its ``rolling.speed`` is replaced by each speed).
+    case : str
+        ``free`` or ``deformed``.
+    speeds_kmh : sequence of float
+        Speeds [km/h].
+    inp : str, optional
+        Input channel (default: ``road`` on the road, ``force`` for the free tire);
+        ``hub-x`` builds the fore-aft input.
+    out : str
+        Output channel (``fz``, ``fx``, ...).
+    df : float
+        Grid step of the peak search [Hz].
+    structural_band_hz : tuple of float
+        Band of the structural peaks [Hz].
+    progress : callable, optional
+        Called with each speed [km/h] before it is built.
+
+    """
+    from tirecav_core.model import build_model
+    config = config or ModelConfig.default()
+    inp = inp or ('force' if case == 'free' else 'road')
+    f010 = cavity_frequency(config)
+    band = window(f010)
+    points = []
+    for v in speeds_kmh:
+        if progress is not None:
+            progress(v)
+        cfg = config.with_values({'rolling.speed': float(v) / 3.6})
+        tm = build_model(cfg, case, fore_aft=(inp == 'hub-x'))
+        system = tm.system
+        points.append(SpeedPoint(
+            speed_kmh=float(v), rotation_hz=tm.spin_rad_s / (2.0 * math.pi),
+            cavity=tuple(frf_peaks(system, inp, out, *band, CAVITY_PEAKS, df)),
+            structural=tuple(frf_peaks(system, inp, out, *structural_band_hz,
+                                       STRUCTURAL_PEAKS, df))))
+    return SpeedStudy(case=case, inp=inp, out=out, f010_hz=f010, cavity_band_hz=band,
+                      structural_band_hz=tuple(structural_band_hz), points=tuple(points))

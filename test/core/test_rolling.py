@@ -1,0 +1,239 @@
+"""The rolling tire: gyroscopic band, convected cavity air, hub-frame peaks (issue 11)."""
+
+from dataclasses import replace
+
+from conftest import SEED
+import numpy as np
+from numpy.polynomial import polynomial as P
+import pytest
+
+from tirecav_core.model import build_model
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.rolling import (cavity_rotation_matrices, hoop_prestress,
+                                  shell_rotation_matrices)
+from tirecav_core.shell import dm_matrix, omega_scale, shell_modes
+from tirecav_core.statespace import ModalStateSpace
+from tirecav_core.studies import cavity_frequency, frf_peaks, window
+
+KMH = 1.0 / 3.6
+#: Lossless, in vacuo, free real tire with few modes: the ring-law and energy checks.
+RING = ModelConfig.default().with_values({
+    'contact.enabled': False, 'cavity.enabled': False, 'tire.loss_factor': 0.0,
+    'model.max_circ_order': 4, 'model.max_axial_order': 2})
+#: The seed's free tire, lossless, few modes, with its cavity: the coupled checks.
+SMALL_SEED = SEED.with_values({
+    'tire.loss_factor': 0.0, 'model.max_circ_order': 6, 'model.max_axial_order': 3,
+    'model.structure_fmax_hz': 1500.0, 'model.cavity_fmax_hz': 700.0,
+    'model.cavity_max_circ_order': 3, 'model.residual_axial_order': 200})
+
+
+def _eig_hz(M, C, K):
+    """Return the positive frequencies Im(lam) / 2 pi [Hz] of M x'' + C x' + K x = 0, sorted."""
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    lam = np.linalg.eigvals(A)
+    return lam, np.sort(lam.imag[lam.imag > 0]) / (2.0 * np.pi)
+
+
+def ring_law_hz(tire, n, spin):
+    """
+    Return the four fixed-frame frequencies [Hz] of the (m = 0, n) ring turning at spin.
+
+    Huang and Soedel (J. Sound Vib. 115(2), 1987) in the rotating frame, for the model's
+    own ring: the m = 0 Donnell-Mushtari stiffness with the sidewall foundation and the
+    inflation prestress per unit area (rows v, w of ``dm_matrix``), the centrifugal hoop
+    prestress N_0, and the rotating-frame inertia of v, w ~ exp(i (n th + omega t)):
+    tangential ``mu (-omega^2 v + 2 i Omega omega w - Omega^2 v)``, radial
+    ``mu (-omega^2 w - 2 i Omega omega v - Omega^2 w)``. The determinant
+    ``(k_vv - s)(k_ww - s) - (k_vw - 2 mu Omega omega)^2`` with ``s = mu (omega^2 +
+    Omega^2)`` is a quartic in omega; a wave exp(i (n th_rot + omega t)) is
+    exp(i (n th_fixed + (omega - n Omega) t)) at the hub, so ``f = |omega - n Omega|``.
+    """
+    mu = tire.density * tire.thickness
+    a = tire.outer_radius
+    k = mu * omega_scale(tire) * dm_matrix(tire, 0, n)
+    n0 = hoop_prestress(tire, spin)
+    kvv, kww = k[1, 1] + n0 / a ** 2, k[2, 2] + n0 * n * n / a ** 2
+    kvw = k[1, 2] + n0 * n / a ** 2
+    s = np.array([mu * spin ** 2, 0.0, mu])
+    c = np.array([kvw, -2.0 * mu * spin])
+    poly = P.polysub(P.polymul(P.polysub([kvv], s), P.polysub([kww], s)), P.polymul(c, c))
+    roots = np.roots(poly[::-1])
+    assert np.all(np.abs(roots.imag) < 1e-9 * np.abs(roots))      # real: stable ring
+    return np.sort(np.abs(roots.real - n * spin)) / (2.0 * np.pi)
+
+
+@pytest.fixture(scope='module')
+def seed_free():
+    """Return the seed's lossless free tire with its cavity at 0, +80 and -80 km/h."""
+    return {v: build_model(SMALL_SEED.with_values({'rolling.speed': v * KMH}), 'free',
+                           prune=False) for v in (0.0, 80.0, -80.0)}
+
+
+@pytest.fixture(scope='module')
+def real_80():
+    """Return the real-tire default on the road at 40 and 80 km/h."""
+    return {v: build_model(ModelConfig.default().with_values({'rolling.speed': v * KMH}))
+            for v in (40.0, 80.0)}
+
+
+def test_standstill_is_bit_identical():
+    """rolling.speed 0 adds nothing: the matrices equal those of a config without it."""
+    base = build_model(SMALL_SEED, 'free')
+    zero = build_model(SMALL_SEED.with_values({'rolling.speed': 0.0}), 'free')
+    assert zero.spin_rad_s == 0.0
+    for name in ('M', 'C', 'K', 'K_loss', 'B', 'B_acc', 'Cx', 'D'):
+        assert np.array_equal(getattr(base.system, name), getattr(zero.system, name)), name
+    assert not np.any(base.system.C)
+
+
+def test_rotation_matrices_are_skew_and_symmetric():
+    """S and A are skew (gyroscopic), K_w and K_N symmetric; a rigid translation feels none."""
+    modes = shell_modes(RING.tire, RING.model)
+    S, K_w, K_N = shell_rotation_matrices(modes)
+    scale = np.max(np.abs(S))
+    # round-off of products of unit-normalised amplitudes
+    assert np.max(np.abs(S + S.T)) <= 1e-12 * scale
+    assert np.max(np.abs(K_w - K_w.T)) <= 1e-12 * np.max(np.abs(K_w))
+    assert np.max(np.abs(K_N - K_N.T)) <= 1e-12 * np.max(np.abs(K_N))
+    # the band's rigid z translation (v = sin th, w = -cos th) in the m = 0, n = 1 cos pair
+    from tirecav_core.structure import rigid_projection
+    gamma = rigid_projection(modes)[2]                   # int rho h phi . e_z dA
+    assert np.max(np.abs(S @ gamma)) <= 1e-12 * scale * np.max(np.abs(gamma))
+    assert np.max(np.abs(K_w @ gamma)) <= 1e-12 * np.max(np.abs(K_w)) * np.max(np.abs(gamma))
+    cav = build_model(SMALL_SEED, 'free').cavity
+    A, _ = cavity_rotation_matrices(cav)
+    assert np.max(np.abs(A + A.T)) <= 1e-12 * np.max(np.abs(A))
+
+
+def test_rigid_wall_annulus_splits_by_p_times_rotation(seed_free):
+    """The cavity block alone (rigid walls) at 80 km/h: each (q, p, l) pair at f_k -+ p f_rot."""
+    tm = seed_free[80.0]
+    s, sl = tm.system, [i for i, lab in enumerate(tm.system.state_labels)
+                        if lab.startswith('a:')]
+    sub = np.ix_(sl, sl)
+    lam, f = _eig_hz(s.M[sub], s.C[sub], s.K[sub])
+    f_rot = tm.spin_rad_s / (2.0 * np.pi)
+    cav = tm.cavity.select(np.flatnonzero(~tm.cavity.is_static))
+    # one entry per mode: a cos mode at f_k - p f_rot, its sin partner at f_k + p f_rot
+    expected = np.sort(np.abs(cav.freq_hz + np.where(cav.orientation == 0, -1.0, 1.0)
+                              * cav.p * f_rot))
+    # exact in the modal basis: eigenvalue round-off of the balanced pencil
+    np.testing.assert_allclose(f, expected, rtol=1e-9)
+    assert np.max(np.abs(lam.real)) <= 1e-9 * np.max(np.abs(lam))
+
+
+def test_rigid_wall_limit_of_the_coupled_model():
+    """A band 1e3 times stiffer: the coupled p = 1 modes at f_c -+ f_rot within 1 % (issue 11)."""
+    cfg = SMALL_SEED.with_values({'tire.youngs_modulus': 75.0e9, 'model.structure_fmax_hz':
+                                  2.0e4, 'rolling.speed': 80.0 * KMH})
+    tm = build_model(cfg, 'free', prune=False)
+    s = tm.system
+    _, f = _eig_hz(s.M, s.C, s.K)
+    f_rot = tm.spin_rad_s / (2.0 * np.pi)
+    f_c = cavity_frequency(cfg)
+    for p_order, target in ((1, f_c - f_rot), (1, f_c + f_rot)):
+        assert np.min(np.abs(f / target - 1.0)) < 0.01, (p_order, target)
+    # and the p-th: (0, 2, 0) at f_2 -+ 2 f_rot
+    cav = tm.cavity
+    f2 = float(cav.freq_hz[(cav.q == 0) & (cav.p == 2) & (cav.l == 0)][0])
+    for target in (f2 - 2.0 * f_rot, f2 + 2.0 * f_rot):
+        assert np.min(np.abs(f / target - 1.0)) < 0.01, target
+
+
+@pytest.mark.parametrize('n', (1, 2, 3), ids=('n1', 'n2', 'n3'))
+def test_ring_modes_follow_the_huang_soedel_law(n):
+    """The m = 0 band modes against the closed-form rotating-ring quartic, 0 to 130 km/h."""
+    for v in (0.0, 40.0, 80.0, 130.0):
+        tm = build_model(RING.with_values({'rolling.speed': v * KMH}), 'free', prune=False)
+        s = tm.system
+        idx = [i for i, lab in enumerate(s.state_labels)
+               if lab.startswith('s:') and f':m0:n{n}:' in lab]
+        rest = np.setdiff1d(np.arange(s.n_states), idx)
+        # d/dtheta keeps (m, n): the (m = 0, n) block is decoupled exactly
+        for X in (s.C, s.K):
+            assert not np.any(X[np.ix_(idx, rest)]) and not np.any(X[np.ix_(rest, idx)])
+        sub = np.ix_(idx, idx)
+        _, f = _eig_hz(s.M[sub], s.C[sub], s.K[sub])
+        # modal projection of the continuous ring: exact, eigenvalue round-off
+        np.testing.assert_allclose(f, ring_law_hz(RING.tire, n, tm.spin_rad_s), rtol=1e-9)
+
+
+def test_n1_at_the_hub_follows_the_ring_law():
+    """The free tire's hub F_z / z_hub structural peaks sit on the ring law's n = 1 pair."""
+    cfg = RING.with_values({'tire.loss_factor': 0.03, 'rolling.speed': 130.0 * KMH})
+    tm = build_model(cfg, 'free')
+    law = ring_law_hz(cfg.tire, 1, tm.spin_rad_s)      # translation pair, in-plane pair
+    peaks = frf_peaks(tm.system, 'hub', 'fz', 30.0, 200.0, 4, df=0.25)
+    f = np.array([p[0] for p in peaks])
+    # the upper (mostly tangential) n = 1 pair splits by ~4 f_rot: both peaks show
+    for target in law[2:]:
+        # peak of a mode with loss factor 0.03 sits within eta^2 / 8 ~ 1e-4 of f_n,
+        # plus the pull of the neighbouring modes: 1 %
+        assert np.min(np.abs(f / target - 1.0)) < 0.01, (target, f)
+    # the translation pair stays within its own split of the standstill frequency
+    f0 = ring_law_hz(cfg.tire, 1, 0.0)[0]
+    assert law[1] - law[0] < 0.1 * 2.0 * tm.spin_rad_s / (2.0 * np.pi)
+    assert np.min(np.abs(f - f0)) < (law[1] - law[0]) + 0.01 * f0
+
+
+def test_lossless_rolling_tire_is_stable_and_gyroscopically_reciprocal(seed_free):
+    """No loss: purely imaginary eigenvalues; the spectrum at -V equals that at +V."""
+    lam_p, f_p = _eig_hz(seed_free[80.0].system.M, seed_free[80.0].system.C,
+                         seed_free[80.0].system.K)
+    lam_m, f_m = _eig_hz(seed_free[-80.0].system.M, seed_free[-80.0].system.C,
+                         seed_free[-80.0].system.K)
+    scale = np.max(np.abs(lam_p))
+    # round-off of the first-order eigenproblem (balanced scales 1e-6 .. 1e4)
+    assert np.max(np.abs(lam_p.real)) <= 1e-8 * scale
+    np.testing.assert_allclose(f_p, f_m, rtol=1e-8)
+
+
+def test_band_receptance_is_gyroscopically_reciprocal():
+    """In vacuo band: Z(omega, Omega)^T = Z(omega, -Omega), so H(Omega) = H(-Omega)^T."""
+    p = build_model(RING.with_values({'rolling.speed': 80.0 * KMH}), 'free', prune=False)
+    m = build_model(RING.with_values({'rolling.speed': -80.0 * KMH}), 'free', prune=False)
+    idx = [i for i, lab in enumerate(p.system.state_labels) if lab.startswith('s:')]
+    sub = np.ix_(idx, idx)
+    forces = np.eye(p.system.n_states)[:, idx]
+    Hp = p.system.transfer([37.0, 90.0], forces, forces.T)
+    Hm = m.system.transfer([37.0, 90.0], forces, forces.T)
+    assert np.any(np.abs(Hp - np.transpose(Hp, (0, 2, 1))) > 1e-3 * np.max(np.abs(Hp)))
+    np.testing.assert_allclose(Hp, np.transpose(Hm, (0, 2, 1)), rtol=0,
+                               atol=1e-10 * np.max(np.abs(Hp)))
+    assert np.array_equal(p.system.C[sub], -m.system.C[sub])
+
+
+def test_state_space_matches_frequency_domain_at_speed():
+    """The gyroscopic C goes through viscous_equivalent and the modal state-space unchanged."""
+    s = build_model(SMALL_SEED.with_values({'rolling.speed': 80.0 * KMH,
+                                            'tire.loss_factor': 0.03}), 'free').system
+    v = s.viscous_equivalent()
+    # the mapped loss is added to the gyroscopic C, which it leaves alone
+    still = replace(s, C=np.zeros_like(s.C)).viscous_equivalent()
+    np.testing.assert_allclose(v.C, s.C + still.C, rtol=0, atol=1e-12 * np.max(np.abs(v.C)))
+    f = np.linspace(150.0, 300.0, 61)
+    H = v.frf(f, method='direct')
+    Hs = ModalStateSpace.from_system(v).frf(f)
+    # modal sum against dense solves: conditioning of the eigenvectors (~1e2) x 1e-12
+    np.testing.assert_allclose(Hs, H, rtol=0, atol=1e-8 * np.max(np.abs(H)))
+
+
+def test_real_tire_cavity_peaks_split_by_twice_the_rotation(real_80):
+    """Default tire on the road: F_z cavity peaks about 2 f_rot apart, growing with speed."""
+    f010 = cavity_frequency(ModelConfig.default())
+    lo, hi = window(f010)
+    seps = []
+    for v in (40.0, 80.0):
+        tm = real_80[v]
+        # 1 Hz grid: the rolling pair is ~2 Hz wide and 10 Hz or more apart
+        peaks = frf_peaks(tm.system, 'road', 'fz', lo, hi, 2, df=1.0)
+        sep = peaks[1][0] - peaks[0][0]
+        f_rot = tm.spin_rad_s / (2.0 * np.pi)
+        seps.append(sep)
+        if v == 80.0:
+            # The hub sees the p = 1 pair at f_c -+ f_rot (rigid walls); the band's n = 1
+            # modes and the loaded-cavity split pull the coupled pair by a few Hz: 10 %.
+            assert sep == pytest.approx(2.0 * f_rot, rel=0.1), (peaks, f_rot)
+    assert seps[0] < seps[1]
