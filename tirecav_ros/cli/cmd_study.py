@@ -8,6 +8,13 @@ setting and the no-control baseline, plus the cavity-peak reduction per setting)
 f_010, the cavity peak of each setting, its reduction in dB, the split frequencies, the
 optimum length); ``radius --tuned`` writes ``radius-tuned_<case>.*``. The figures of
 merit are defined in ``tirecav_core/studies.py``.
+
+``tirecav study speed --out DIR`` (the rolling tire, ``docs/model.md`` 10) writes
+``DIR/speed_<case>_<input>_<output>.png`` (a Campbell-style plot: the cavity and
+structural peaks of ``|output / input|`` against speed, with the rigid-wall lines
+``f_010 -+ f_rot``), ``.csv`` (one row per speed and peak) and ``.json`` (the summary);
+``--speeds-kmh START:STOP:STEP`` or a comma list (default 0:130:10), ``--input hub-x
+--output fx`` for the fore-aft channel.
 """
 
 import argparse
@@ -27,8 +34,9 @@ MAX_PLOTTED = 9
 def register(subparsers) -> None:
     """Add the ``study`` subcommand."""
     from tirecav_core.studies import STUDIES
-    p = subparsers.add_parser('study', help='control design studies (seed Figs. 4.4-4.31)')
-    p.add_argument('study', choices=STUDIES)
+    p = subparsers.add_parser('study', help='control design studies (seed Figs. 4.4-4.31) '
+                              'and the peaks of the rolling tire against speed')
+    p.add_argument('study', choices=STUDIES + ('speed',))
     add_config_args(p)
     p.add_argument('--case', choices=('free', 'deformed'), default='free')
     p.add_argument('--fmin', type=float, default=1.0, metavar='HZ')
@@ -39,6 +47,14 @@ def register(subparsers) -> None:
                    "default: the seed's")
     p.add_argument('--tuned', action='store_true',
                    help='radius study: tune each tube to the baseline cavity peak')
+    p.add_argument('--speeds-kmh', default='0:130:10', metavar='LIST',
+                   help='speed study: START:STOP:STEP or a comma list [km/h]')
+    p.add_argument('--input', default=None, choices=('road', 'hub', 'force', 'hub-x'),
+                   help='speed study: input channel (default road, force for the free tire)')
+    p.add_argument('--output', default='fz', choices=('fx', 'fy', 'fz', 'mx', 'my', 'mz'),
+                   help='speed study: output channel')
+    p.add_argument('--peak-df', type=float, default=0.5, metavar='HZ',
+                   help='speed study: grid step of the peak search')
     p.add_argument('--out', required=True, metavar='DIR', help='output directory')
     add_quiet_arg(p)
     p.set_defaults(func=run)
@@ -117,10 +133,100 @@ def write_study(result, out_dir: str, tag: str = ''):
     return stem, summary
 
 
+def parse_speeds(text: str) -> list:
+    """Return the speeds [km/h] of ``--speeds-kmh`` (START:STOP:STEP, STOP included)."""
+    try:
+        if ':' in text:
+            start, stop, step = (float(t) for t in text.split(':'))
+            if not step > 0 or stop < start:
+                raise ValueError
+            return [float(v) for v in np.arange(start, stop + 0.5 * step, step)]
+        values = [float(t) for t in text.split(',') if t.strip()]
+    except ValueError:
+        raise ParameterError('--speeds-kmh', f'expected START:STOP:STEP with STEP > 0 and '
+                             f'STOP >= START, or a comma list, got {text!r}') from None
+    if not values:
+        raise ParameterError('--speeds-kmh', 'expected at least one speed')
+    return values
+
+
+def plot_speed(path: str, result) -> None:
+    """Write the Campbell-style PNG: peak frequencies against speed, sized by level."""
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(8, 9))
+    v = np.array([p.speed_kmh for p in result.points])
+    f_rot = np.array([p.rotation_hz for p in result.points])
+    for ax, key, band, title in (
+            (axes[0], 'cavity', result.cavity_band_hz, 'cavity band'),
+            (axes[1], 'structural', result.structural_band_hz, 'structural band')):
+        pts = [(p.speed_kmh, f, lev) for p in result.points for f, lev in getattr(p, key)]
+        if not pts:
+            continue
+        x, f, lev = (np.array(c, dtype=float) for c in zip(*pts))
+        sc = ax.scatter(x, f, c=20.0 * np.log10(np.maximum(lev, 1e-300)), cmap='viridis',
+                        s=25)
+        if key == 'cavity':
+            for sign in (-1.0, 1.0):
+                ax.plot(v, result.f010_hz + sign * f_rot, 'k--', lw=0.8)
+            ax.text(v[-1], result.f010_hz + f_rot[-1], 'f_010 + f_rot ', fontsize=7,
+                    ha='right', va='bottom')
+            ax.text(v[-1], result.f010_hz - f_rot[-1], 'f_010 - f_rot ', fontsize=7,
+                    ha='right', va='top')
+        ax.set_ylim(*band)
+        ax.set_xlabel('speed [km/h]')
+        ax.set_ylabel('peak frequency [Hz]')
+        ax.set_title(f'{title}: peaks of |{result.out} / {result.inp}|, {result.case} tire')
+        ax.grid(True, alpha=0.3)
+        fig.colorbar(sc, ax=ax, label='level [dB]')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_speed(args: argparse.Namespace, config) -> int:
+    """Run the speed study and write the PNG, CSV and JSON."""
+    from tirecav_core.studies import speed_study
+    speeds = parse_speeds(args.speeds_kmh)
+    with Progress('tirecav study speed', ('models and peaks', 'files'),
+                  args.quiet) as progress:
+        progress.stage('models and peaks')
+        result = speed_study(config, args.case, speeds, args.input, args.output,
+                             df=args.peak_df)
+        progress.stage('files')
+        stem = os.path.join(args.out, f'speed_{result.case}_{result.inp}_{result.out}')
+        summary = result.summary()
+        write_json(summary, stem + '.json')
+        rows = [(p.speed_kmh, p.rotation_hz, band, f, lev)
+                for p in result.points
+                for band, peaks in (('cavity', p.cavity), ('structural', p.structural))
+                for f, lev in peaks]
+        write_csv(stem + '.csv', {
+            'speed_kmh': [r[0] for r in rows], 'rotation_hz': [r[1] for r in rows],
+            'band': [r[2] for r in rows], 'peak_hz': [r[3] for r in rows],
+            'peak_abs': [r[4] for r in rows]})
+        plot_speed(stem + '.png', result)
+    print(f'speed study, {result.case} tire, |{result.out} / {result.inp}|: '
+          f'f_010 = {result.f010_hz:.2f} Hz')
+    for p in result.points:
+        cav = ', '.join(f'{f:.2f}' for f, _ in p.cavity)
+        sep = p.cavity_separation_hz
+        text = (f'  {p.speed_kmh:6.1f} km/h (f_rot {p.rotation_hz:6.2f} Hz): cavity peaks '
+                f'{cav} Hz')
+        if sep is not None:
+            text += f' (apart {sep:.2f} Hz'
+            text += f' = {sep / p.rotation_hz:.2f} f_rot)' if p.rotation_hz > 0 else ')'
+        text += '; structural ' + ', '.join(f'{f:.1f}' for f, _ in p.structural) + ' Hz'
+        print(text)
+    print(f'wrote {stem}.png, .csv, .json')
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the study and write the PNG, CSV and JSON."""
     from tirecav_core.studies import run_study
     config = load_config(args)
+    if args.study == 'speed':
+        return run_speed(args, config)
     freq = frequency_grid(args.fmin, args.fmax, args.df, minimum=3)
     values = parse_values(args.study, args.values)
     if args.tuned and args.study != 'radius':

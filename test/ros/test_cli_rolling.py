@@ -1,0 +1,64 @@
+"""The rolling tire on the command line: frf at speed and the speed study (issue 11)."""
+
+import csv
+import json
+import os
+
+import numpy as np
+
+from tirecav_cli import run_tirecav
+from tirecav_core.model import build_model
+from tirecav_core.parameters import ModelConfig
+
+SEED_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'config',
+                         'seed_molisani_2004.yaml')
+#: Fewer modes, same code path: seconds per model.
+SMALL = ['model.max_circ_order:=6', 'model.max_axial_order:=3',
+         'model.cavity_fmax_hz:=700.0', 'model.residual_axial_order:=200']
+
+
+def _params(extra=()):
+    out = []
+    for p in SMALL + list(extra):
+        out += ['-p', p]
+    return out
+
+
+def test_frf_at_speed_is_the_engine_frf():
+    """``-p rolling.speed:=V`` reaches the model: the JSON FRF is the engine's at speed."""
+    v = 80.0 / 3.6
+    proc = run_tirecav('frf', '--config', SEED_FILE, '--case', 'free', '--fmin', '200',
+                       '--fmax', '240', '--df', '10', '--json',
+                       *_params([f'rolling.speed:={v!r}']))
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    cfg = ModelConfig.from_yaml(SEED_FILE, SMALL + [f'rolling.speed:={v!r}'])
+    H = build_model(cfg, 'free').system.frf(np.array(data['freq_hz']),
+                                            inputs=['force'])[:, 2, 0]
+    still = build_model(cfg.with_values({'rolling.speed': 0.0}), 'free').system.frf(
+        np.array(data['freq_hz']), inputs=['force'])[:, 2, 0]
+    got = np.array(data['fz'])
+    # the same computation in two processes: round-off of one eigen-decomposition
+    np.testing.assert_allclose(got[:, 0] + 1j * got[:, 1], H, rtol=1e-9,
+                               atol=1e-9 * np.abs(H).max())
+    assert np.max(np.abs(H - still)) > 1e-2 * np.max(np.abs(still))
+
+
+def test_speed_study_writes_campbell_plot_csv_and_json(tmp_path):
+    """``tirecav study speed``: files, and the cavity peaks about 2 f_rot apart at 80 km/h."""
+    proc = run_tirecav('study', 'speed', '--config', SEED_FILE, '--case', 'free',
+                       '--speeds-kmh', '0:80:80', '--peak-df', '1.0', '--out',
+                       str(tmp_path), '--quiet', *_params())
+    assert proc.returncode == 0, proc.stderr
+    stem = tmp_path / 'speed_free_force_fz'
+    assert (tmp_path / 'speed_free_force_fz.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    summary = json.loads((tmp_path / 'speed_free_force_fz.json').read_text())
+    speeds = [p['speed_kmh'] for p in summary['points']]
+    assert speeds == [0.0, 80.0]
+    p80 = summary['points'][1]
+    # free seed tire: the p = 1 pair at f_c -+ f_rot, pulled by the band's n = 1 modes
+    assert abs(p80['cavity_separation_hz'] / (2.0 * p80['rotation_hz']) - 1.0) < 0.1
+    with open(str(stem) + '.csv', newline='') as f:
+        rows = list(csv.DictReader(f))
+    assert {r['band'] for r in rows} == {'cavity', 'structural'}
+    assert {float(r['speed_kmh']) for r in rows} == {0.0, 80.0}
