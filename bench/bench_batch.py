@@ -10,7 +10,9 @@ ratio, the agreement of the two outputs, the per-sample ``step`` time and the co
 discretizing an interval not seen before (jittered stamps).
 
 Usage: ``.venv/bin/python bench/bench_batch.py [--seconds S] [--dlsim-seconds S]
-[--blas-threads N]``.
+[--blas-threads N] [--speed-kmh V]``. ``--speed-kmh`` builds the rolling tire
+(``rolling.speed``; ``docs/model.md`` 10): both circumferential families, the gyroscopic
+and convective terms.
 
 BLAS runs single-threaded by default (``OPENBLAS_NUM_THREADS=1``, set before numpy is
 imported): the matrix products here are medium-sized, and on a shared 2-core machine a
@@ -55,6 +57,8 @@ def main() -> int:
     parser.add_argument('--dlsim-seconds', type=float, default=1.0,
                         help='simulated road for the dlsim baseline [s]')
     parser.add_argument('--repeat', type=int, default=3, help='best of this many runs')
+    parser.add_argument('--speed-kmh', type=float, default=0.0,
+                        help='rolling speed of the tire [km/h] (default 0: standing)')
     parser.add_argument('--blas-threads', default='1',
                         help='OPENBLAS_NUM_THREADS for this run (default 1)')
     args = parser.parse_args()
@@ -68,7 +72,8 @@ def main() -> int:
     from tirecav_core.statespace import ModalStateSpace
     warnings.simplefilter('ignore')
     cfg = ModelConfig.default().replace(controls__secondary_cavities__enabled=True,
-                                        controls__acoustic_damping__enabled=True)
+                                        controls__acoustic_damping__enabled=True,
+                                        rolling__speed=args.speed_kmh / 3.6)
     start = time.perf_counter()
     model = build_model(cfg)
     built = time.perf_counter() - start
@@ -81,7 +86,8 @@ def main() -> int:
           f'{args.blas_threads}')
     print(f'model: {model.system.n_states} coordinates, build {built:.2f} s, modal form '
           f'{modal_s:.2f} s; reduced to {red.n_modes} modes ({disc.n_observable} with an '
-          f'output) below {cfg.values["reduction.fmax_hz"]:g} Hz; fs {FS:g} Hz, {HOLD} hold')
+          f'output) below {cfg.values["reduction.fmax_hz"]:g} Hz; fs {FS:g} Hz, {HOLD} hold; '
+          f'speed {args.speed_kmh:g} km/h (f_rot {model.spin_rad_s / (2 * np.pi):.2f} Hz)')
 
     n_long = int(args.seconds * FS)
     u_long = np.column_stack([road(n_long), np.zeros(n_long)])
