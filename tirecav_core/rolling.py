@@ -53,12 +53,13 @@ the convection of the tube mouths' volume flow.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from tirecav_core.assembly import Builder
+from tirecav_core.assembly import AssembledSystem, Builder
 from tirecav_core.cavity import CavityModes
 from tirecav_core.parameters import ModelConfig, TireParameters
 from tirecav_core.shell import dm_matrix, ShellModes, sliding_edges
@@ -211,3 +212,55 @@ def add_rotation(builder: Builder, structure, config: ModelConfig, omega_rot: fl
     U = -S_d * (cav.p ** 2)[None, :]                             # int psi_k w_j,thth dS
     builder.couple('C', 'cavity', 'structure', 2.0 * omega_rot * T.T)
     builder.couple('K', 'cavity', 'structure', omega_rot ** 2 * U.T)
+
+
+@dataclass(frozen=True)
+class SpeedForm:
+    """
+    The rolling tire's matrices as polynomials in Omega, for many speeds from two builds.
+
+    Every rotation term is linear (``2 Omega S``, ``2 Omega A``, ``2 Omega T``) or quadratic
+    (``Omega^2 K_w``, ``N_0 K_N`` with ``N_0 ~ Omega^2``, ``Omega^2 p^2 N``,
+    ``Omega^2 U``) in Omega, nothing else depends on it, so
+    ``C(Omega) = C_0 + Omega C_1`` and ``K(Omega) = K_0 + Omega^2 K_2`` exactly. Built
+    from the standing tire and the tire at 1 rad/s with every state kept; :meth:`at_speed`
+    is then a matrix sum (the expensive part of a new speed is the eigen-decomposition of
+    the state-space, not the assembly).
+
+    Attributes
+    ----------
+    base : AssembledSystem
+        The standing tire, no state pruned.
+    C1, K2 : ndarray, shape (n, n)
+        d C / d Omega [per rad/s] and d K / d (Omega^2) [per (rad/s)^2].
+    rolling_radius : float
+        r_e [m]: Omega = speed / r_e.
+
+    """
+
+    base: AssembledSystem
+    C1: NDArray
+    K2: NDArray
+    rolling_radius: float
+
+    @classmethod
+    def build(cls, config: ModelConfig, case: str = 'deformed', wheel_angle_rad: float = 0.0,
+              fore_aft: bool = False) -> 'SpeedForm':
+        """Return the form of ``build_model(config, case, ...)`` for any rolling.speed."""
+        from tirecav_core.model import build_model
+        still = build_model(config.with_values({'rolling.speed': 0.0}), case,
+                            wheel_angle_rad, prune=False, fore_aft=fore_aft)
+        r_e = rolling_radius(config, still.contact)
+        unit = build_model(config.with_values({'rolling.speed': r_e}), case,
+                           wheel_angle_rad, prune=False, fore_aft=fore_aft)
+        omega = unit.spin_rad_s                                   # 1 rad/s up to round-off
+        return cls(base=still.system, C1=(unit.system.C - still.system.C) / omega,
+                   K2=(unit.system.K - still.system.K) / omega ** 2, rolling_radius=r_e)
+
+    def at_speed(self, speed: float, prune: bool = True) -> AssembledSystem:
+        """Return the system at ``speed`` [m/s] (pruned as ``build_model`` prunes it)."""
+        from dataclasses import replace
+        omega = float(speed) / self.rolling_radius
+        system = self.base if omega == 0.0 else replace(
+            self.base, C=self.base.C + omega * self.C1, K=self.base.K + omega ** 2 * self.K2)
+        return system.pruned() if prune else system

@@ -237,3 +237,19 @@ def test_real_tire_cavity_peaks_split_by_twice_the_rotation(real_80):
             # modes and the loaded-cavity split pull the coupled pair by a few Hz: 10 %.
             assert sep == pytest.approx(2.0 * f_rot, rel=0.1), (peaks, f_rot)
     assert seps[0] < seps[1]
+
+
+def test_speed_form_reproduces_the_build_at_any_speed():
+    """C = C_0 + Omega C_1, K = K_0 + Omega^2 K_2: two builds give every speed."""
+    from tirecav_core.rolling import SpeedForm
+    form = SpeedForm.build(SMALL_SEED, 'deformed')
+    for v in (0.0, 55.0, 130.0):
+        direct = build_model(SMALL_SEED.with_values({'rolling.speed': v * KMH})).system
+        fast = form.at_speed(v * KMH)
+        assert fast.state_labels == direct.state_labels
+        for name in ('M', 'C', 'K', 'K_loss', 'B', 'B_acc', 'Cx', 'D'):
+            a, b = getattr(fast, name), getattr(direct, name)
+            # a difference quotient at 1 rad/s of terms exactly linear / quadratic in
+            # Omega: round-off of the sums, relative to the largest entry
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * max(np.max(np.abs(b)), 1.0),
+                                       err_msg=name)
