@@ -625,13 +625,13 @@ PEAK_XTOL_HZ = 1e-3
 
 
 def frf_peaks(system, inp: str, out: str, lo: float, hi: float, count: int,
-              df: float = 0.5) -> List[Tuple[float, float]]:
+              df: float = 0.5, xtol: float = PEAK_XTOL_HZ) -> List[Tuple[float, float]]:
     """
     Return the ``count`` largest local maxima of ``|out / inp|`` in [lo, hi], refined.
 
     Dense solves (``AssembledSystem.frf(method='direct')``) on a grid of step ``df``
     locate the local maxima (:func:`local_maxima`); a bounded scalar search within one
-    step either side refines each to :data:`PEAK_XTOL_HZ`. Direct solves, not one
+    step either side refines each to ``xtol`` [Hz]. Direct solves, not one
     eigen-decomposition: with the gyroscopic damping the eigen path needs the first-order
     form (twice the size, eight times the cost), more than a few hundred solves.
 
@@ -653,7 +653,7 @@ def frf_peaks(system, inp: str, out: str, lo: float, hi: float, count: int,
     out_peaks = []
     for f0, _ in peaks:
         res = minimize_scalar(lambda f: -mag(f)[0], bounds=(f0 - df, f0 + df),
-                              method='bounded', options={'xatol': PEAK_XTOL_HZ})
+                              method='bounded', options={'xatol': xtol})
         out_peaks.append((float(res.x), float(-res.fun)))
     return sorted(out_peaks)
 

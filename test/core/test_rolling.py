@@ -223,12 +223,15 @@ def test_state_space_matches_frequency_domain_at_speed():
 def test_real_tire_cavity_peaks_split_by_twice_the_rotation(real_80):
     """Default tire on the road: F_z cavity peaks about 2 f_rot apart, growing with speed."""
     f010 = cavity_frequency(ModelConfig.default())
-    lo, hi = window(f010)
+    # The loaded tire's road-driven vertical p = 1 peak lies above f_010 (237.0 Hz at
+    # rest, docs/model.md 9); the pair at 40 and 80 km/h stays within f_010 (1 + 15 %).
+    lo, hi = f010, window(f010)[1]
     seps = []
     for v in (40.0, 80.0):
         tm = real_80[v]
-        # 1 Hz grid: the rolling pair is ~2 Hz wide and 10 Hz or more apart
-        peaks = frf_peaks(tm.system, 'road', 'fz', lo, hi, 2, df=1.0)
+        # 1 Hz grid: the rolling pair is ~2 Hz wide and 10 Hz or more apart; 0.01 Hz is
+        # 0.1 % of the smallest separation checked
+        peaks = frf_peaks(tm.system, 'road', 'fz', lo, hi, 2, df=1.0, xtol=0.01)
         sep = peaks[1][0] - peaks[0][0]
         f_rot = tm.spin_rad_s / (2.0 * np.pi)
         seps.append(sep)
