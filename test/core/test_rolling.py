@@ -256,3 +256,110 @@ def test_speed_form_reproduces_the_build_at_any_speed():
             # Omega: round-off of the sums, relative to the largest entry
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * max(np.max(np.abs(b)), 1.0),
                                        err_msg=name)
+
+
+def test_coupled_point_receptance_is_gyroscopically_reciprocal():
+    """Band and air: w_i / F_j at +V equals w_j / F_i at -V (two space-fixed points)."""
+    cfg = SMALL_SEED.with_values({'tire.loss_factor': 0.03})
+    models = {v: build_model(cfg.with_values({'rolling.speed': v * KMH}), 'free', prune=False)
+              for v in (80.0, -80.0)}
+    L = cfg.tire.width
+    points = [(0.5 * L, np.pi / 2), (0.3 * L, 2.0), (0.7 * L, 0.4)]
+    f = np.linspace(20.0, 600.0, 117)
+    H = {}
+    for v, tm in models.items():
+        st = tm.structure
+        F = np.zeros((tm.system.n_states, len(points)))
+        for j, (x, th) in enumerate(points):
+            F[:st.n_dynamic, j] = st.dynamic_load(st.point_force(x, th))
+        H[v] = tm.system.transfer(f, F, F.T)
+    scale = np.max(np.abs(H[80.0]))
+    # the rotation breaks plain reciprocity at its own size ...
+    assert np.max(np.abs(H[80.0] - np.transpose(H[80.0], (0, 2, 1)))) > 1e-3 * scale
+    # ... and keeps the gyroscopic one; 1e-9: round-off through the eigenvector basis
+    np.testing.assert_allclose(H[80.0] / scale, np.transpose(H[-80.0], (0, 2, 1)) / scale,
+                               rtol=0, atol=1e-9)
+
+
+def _rotating_frame_block(tm0, n, spin):
+    """
+    Return (M, C, K, labels) of the (n, p = n) block of the free tire in the rotating frame.
+
+    An independent statement of the same physics: in the frame turning with the wheel the
+    air is at rest against the walls (the plain wave equation, no convective and no
+    convected-coupling term) and the band feels only the turning basis: its velocity is
+    ``r' + Omega e_y x (a e_r + r)``, components ``(u', v' + Omega w, w' - Omega v)``
+    (Huang and Soedel 1987), so Coriolis ``2 Omega int rho h phi_i . J phi_j`` and
+    centrifugal ``-Omega^2 int rho h J phi_i . J phi_j`` with ``J (u, v, w) = (0, w, -v)``,
+    and the hoop prestress ``N_0 K_N``. J maps a cos mode (V, W) onto the sin shape with
+    ``(V', W') = (-W, -V)`` and a sin mode onto the cos shape with ``(W, V)``.
+    """
+    s = tm0.system
+    modes = tm0.structure.retained
+    idx = [i for i, lab in enumerate(s.state_labels)
+           if (lab.startswith('s:') and f':n{n}:' in lab) or lab.startswith(f'a:q0:p{n}:')
+           or (lab.startswith('a:') and f':p{n}:' in lab)]
+    idx = sorted(set(idx))
+    sub = np.ix_(idx, idx)
+    M, K = s.M[sub].copy(), s.K[sub].copy()
+    C = np.zeros_like(M)
+    t = tm0.config.tire
+    mu = t.density * t.thickness
+    c = mu * t.outer_radius * np.pi * modes.axial_mass()
+    sgn = np.where(modes.family == 0, -1.0, 1.0)
+    Vd, Wd = sgn * modes.W, sgn * modes.V                 # J phi_j as the other family
+    same = (modes.m[:, None] == modes.m[None, :]) & (modes.n[:, None] == modes.n[None, :])
+    other = same & (modes.family[:, None] != modes.family[None, :])
+    alike = same & (modes.family[:, None] == modes.family[None, :])
+    S = np.where(other, c[None, :] * (np.outer(modes.V, Vd) + np.outer(modes.W, Wd)), 0.0)
+    Kw = np.where(alike, c[None, :] * (np.outer(Vd, Vd) + np.outer(Wd, Wd)), 0.0)
+    # the hoop prestress as in the fixed frame: a potential, the same in either frame
+    _, _, K_N = shell_rotation_matrices(modes)
+    n0 = hoop_prestress(t, spin)
+    pos = {lab: k for k, lab in enumerate(s.state_labels[i] for i in idx)}
+    shell = [pos[lab] for lab in modes.labels() if lab in pos]
+    keep = [j for j, lab in enumerate(modes.labels()) if lab in pos]
+    blk = np.ix_(shell, shell)
+    kk = np.ix_(keep, keep)
+    C[blk] += 2.0 * spin * S[kk]
+    K[blk] += n0 * K_N[kk] - spin ** 2 * Kw[kk]
+    return M, C, K, [s.state_labels[i] for i in idx], idx
+
+
+def test_fixed_frame_is_the_rotating_frame_seen_from_the_hub(seed_free):
+    """
+    Coupled free tire: fixed-frame eigenvalues = rotating-frame ones -+ i n Omega.
+
+    The convected coupling terms (2 Omega T, Omega^2 U) and the air's convective terms
+    are what turns the rotating-frame physics (air at rest against the walls) into the
+    space-fixed description; this is the one law that pins them (reciprocity and
+    stability hold for any such polynomial in d/dtheta).
+    """
+    tm, tm0 = seed_free[80.0], seed_free[0.0]
+    spin = tm.spin_rad_s
+    for n in (1, 2):
+        M, C, K, labels, idx = _rotating_frame_block(tm0, n, spin)
+        rest = np.setdiff1d(np.arange(tm.system.n_states), idx)
+        for X in (tm.system.M, tm.system.C, tm.system.K):      # the n-block is decoupled
+            assert not np.any(X[np.ix_(idx, rest)]) and not np.any(X[np.ix_(rest, idx)])
+        sub = np.ix_(idx, idx)
+        lam_f, _ = _eig_hz(tm.system.M[sub], tm.system.C[sub], tm.system.K[sub])
+        nn = M.shape[0]
+        A = np.block([[np.zeros((nn, nn)), np.eye(nn)],
+                      [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+        lam_r, vec = np.linalg.eig(A)
+        # direction of each rotating-frame wave: x_sin = +i x_cos is exp(+i n theta)
+        partner = {lab: labels.index(lab.replace(':cos', ':sin')) for lab in labels
+                   if ':cos' in lab}
+        shifted = []
+        for k in np.flatnonzero(lam_r.imag > 0):
+            x = vec[:nn, k]
+            i_cos = max(partner, key=lambda lab: abs(x[labels.index(lab)]))
+            ratio = x[partner[i_cos]] / x[labels.index(i_cos)]
+            direction = 1.0 if ratio.imag > 0 else -1.0
+            assert abs(abs(ratio) - 1.0) < 1e-6            # a travelling wave
+            shifted.append(lam_r[k].imag - direction * n * spin)
+        expected = np.sort(np.abs(shifted)) / (2.0 * np.pi)
+        got = np.sort(lam_f.imag[lam_f.imag > 0]) / (2.0 * np.pi)
+        # two eigenproblems of the same physics: round-off of the balanced pencils
+        np.testing.assert_allclose(got, expected, rtol=1e-8)
