@@ -45,6 +45,9 @@ unchanged (the pressure at a fixed point acts on the material there). The Coriol
 on the air (``2 Omega x u``, radial for the circumferential motion of the p-modes) is
 balanced by a radial pressure gradient across the narrow annulus and is not carried.
 
+Every term is linear or quadratic in Omega: :class:`SpeedForm` holds ``C_0 + Omega C_1``
+and ``K_0 + Omega^2 K_2`` so that a caller with a changing speed assembles once.
+
 Not modelled: the convection of the patch's constraint field (its inertia terms are
 input-rate terms of order ``Omega theta_p^-1`` against omega), the loss in the material
 frame (the loss factors act on the fixed-frame motion), the Coriolis force on the air,
