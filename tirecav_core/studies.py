@@ -622,6 +622,8 @@ CAVITY_PEAKS = 2
 STRUCTURAL_PEAKS = 4
 #: A refined peak is located to this tolerance [Hz] (bounded scalar search).
 PEAK_XTOL_HZ = 1e-3
+#: The speed study's refinement [Hz]: 0.1 % of the 11 Hz split at 40 km/h.
+SPEED_PEAK_XTOL_HZ = 0.01
 
 
 def frf_peaks(system, inp: str, out: str, lo: float, hi: float, count: int,
@@ -732,7 +734,7 @@ class SpeedStudy:
 
 def speed_study(config: Optional[ModelConfig] = None, case: str = 'deformed',
                 speeds_kmh: Sequence[float] = SPEEDS_KMH, inp: Optional[str] = None,
-                out: str = 'fz', df: float = 0.5,
+                out: str = 'fz', df: float = 1.0,
                 structural_band_hz: Tuple[float, float] = STRUCTURAL_BAND_HZ,
                 progress=None) -> SpeedStudy:
     """
@@ -773,8 +775,9 @@ def speed_study(config: Optional[ModelConfig] = None, case: str = 'deformed',
         system = tm.system
         points.append(SpeedPoint(
             speed_kmh=float(v), rotation_hz=tm.spin_rad_s / (2.0 * math.pi),
-            cavity=tuple(frf_peaks(system, inp, out, *band, CAVITY_PEAKS, df)),
+            cavity=tuple(frf_peaks(system, inp, out, *band, CAVITY_PEAKS, df,
+                                   SPEED_PEAK_XTOL_HZ)),
             structural=tuple(frf_peaks(system, inp, out, *structural_band_hz,
-                                       STRUCTURAL_PEAKS, df))))
+                                       STRUCTURAL_PEAKS, df, SPEED_PEAK_XTOL_HZ))))
     return SpeedStudy(case=case, inp=inp, out=out, f010_hz=f010, cavity_band_hz=band,
                       structural_band_hz=tuple(structural_band_hz), points=tuple(points))

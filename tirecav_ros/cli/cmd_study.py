@@ -38,7 +38,9 @@ def register(subparsers) -> None:
                               'and the peaks of the rolling tire against speed')
     p.add_argument('study', choices=STUDIES + ('speed',))
     add_config_args(p)
-    p.add_argument('--case', choices=('free', 'deformed'), default='free')
+    p.add_argument('--case', choices=('free', 'deformed'), default=None,
+                   help='tire case (default: free for the control studies, deformed for '
+                   'speed)')
     p.add_argument('--fmin', type=float, default=1.0, metavar='HZ')
     p.add_argument('--fmax', type=float, default=400.0, metavar='HZ')
     p.add_argument('--df', type=float, default=0.2, metavar='HZ')
@@ -53,7 +55,7 @@ def register(subparsers) -> None:
                    help='speed study: input channel (default road, force for the free tire)')
     p.add_argument('--output', default='fz', choices=('fx', 'fy', 'fz', 'mx', 'my', 'mz'),
                    help='speed study: output channel')
-    p.add_argument('--peak-df', type=float, default=0.5, metavar='HZ',
+    p.add_argument('--peak-df', type=float, default=1.0, metavar='HZ',
                    help='speed study: grid step of the peak search')
     p.add_argument('--out', required=True, metavar='DIR', help='output directory')
     add_quiet_arg(p)
@@ -226,7 +228,9 @@ def run(args: argparse.Namespace) -> int:
     from tirecav_core.studies import run_study
     config = load_config(args)
     if args.study == 'speed':
+        args.case = args.case or 'deformed'
         return run_speed(args, config)
+    args.case = args.case or 'free'
     freq = frequency_grid(args.fmin, args.fmax, args.df, minimum=3)
     values = parse_values(args.study, args.values)
     if args.tuned and args.study != 'radius':
