@@ -161,21 +161,23 @@ def test_ring_modes_follow_the_huang_soedel_law(n):
 
 
 def test_n1_at_the_hub_follows_the_ring_law():
-    """The free tire's hub F_z / z_hub structural peaks sit on the ring law's n = 1 pair."""
-    cfg = RING.with_values({'tire.loss_factor': 0.03, 'rolling.speed': 130.0 * KMH})
-    tm = build_model(cfg, 'free')
-    law = ring_law_hz(cfg.tire, 1, tm.spin_rad_s)      # translation pair, in-plane pair
-    peaks = frf_peaks(tm.system, 'hub', 'fz', 30.0, 200.0, 4, df=0.25)
-    f = np.array([p[0] for p in peaks])
-    # the upper (mostly tangential) n = 1 pair splits by ~4 f_rot: both peaks show
-    for target in law[2:]:
-        # peak of a mode with loss factor 0.03 sits within eta^2 / 8 ~ 1e-4 of f_n,
-        # plus the pull of the neighbouring modes: 1 %
-        assert np.min(np.abs(f / target - 1.0)) < 0.01, (target, f)
-    # the translation pair stays within its own split of the standstill frequency
-    f0 = ring_law_hz(cfg.tire, 1, 0.0)[0]
-    assert law[1] - law[0] < 0.1 * 2.0 * tm.spin_rad_s / (2.0 * np.pi)
-    assert np.min(np.abs(f - f0)) < (law[1] - law[0]) + 0.01 * f0
+    """The free tire's hub F_z / z_hub structural peaks sit on the ring law's n = 1 pairs."""
+    for v in (40.0, 80.0, 130.0):
+        cfg = RING.with_values({'tire.loss_factor': 0.03, 'rolling.speed': v * KMH})
+        tm = build_model(cfg, 'free')
+        law = ring_law_hz(cfg.tire, 1, tm.spin_rad_s)     # translation pair, in-plane pair
+        peaks = frf_peaks(tm.system, 'hub', 'fz', 30.0, 200.0, 4, df=0.25)
+        f = np.array([p[0] for p in peaks])
+        # the upper (mostly tangential) n = 1 pair splits by ~4 f_rot: both peaks show
+        for target in law[2:]:
+            # peak of a mode with loss factor 0.03 sits within eta^2 / 8 ~ 1e-4 of f_n,
+            # plus the pull of the neighbouring modes: 1 %
+            assert np.min(np.abs(f / target - 1.0)) < 0.01, (v, target, f)
+        # the translation pair: a rigid translation feels no rotation, so it splits by
+        # far less than 2 f_rot and stays at its standstill frequency
+        f0 = ring_law_hz(cfg.tire, 1, 0.0)[0]
+        assert law[1] - law[0] < 0.1 * 2.0 * tm.spin_rad_s / (2.0 * np.pi)
+        assert np.min(np.abs(f - f0)) < (law[1] - law[0]) + 0.01 * f0
 
 
 def test_lossless_rolling_tire_is_stable_and_gyroscopically_reciprocal(seed_free):
