@@ -11,7 +11,7 @@ discretizing an interval not seen before (jittered stamps).
 
 Usage: ``.venv/bin/python bench/bench_batch.py [--seconds S] [--dlsim-seconds S]
 [--blas-threads N] [--speed-kmh V]``. ``--speed-kmh`` builds the rolling tire
-(``rolling.speed``; ``docs/model.md`` 10): both circumferential families, the gyroscopic
+(``rolling.speed``; ``docs/model.md`` 11): both circumferential families, the gyroscopic
 and convective terms.
 
 BLAS runs single-threaded by default (``OPENBLAS_NUM_THREADS=1``, set before numpy is

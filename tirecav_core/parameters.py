@@ -234,7 +234,7 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        'Largest circumferential order p of cavity modes', low=0, high=200),
     _p('model.contact_points', 'int', 24, '-',
        'Gauss points across the contact patch (circumferential)', low=2, high=400),
-    # Rolling (docs/model.md 10).
+    # Rolling (docs/model.md 11).
     _p('rolling.speed', 'float', 0.0, 'm/s',
        'Forward speed V: the tire turns at V over the effective rolling radius (band and '
        'cavity air in the space-fixed frame; 0: standstill)', low=-100.0, high=100.0),
@@ -755,7 +755,7 @@ class AcousticDampingParameters:
 @dataclass(frozen=True)
 class RollingParameters:
     """
-    The rolling tire (``docs/model.md`` 10).
+    The rolling tire (``docs/model.md`` 11).
 
     Attributes
     ----------

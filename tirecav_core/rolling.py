@@ -1,5 +1,5 @@
 """
-The rolling tire: the band and the cavity air turn with the wheel (``docs/model.md`` 10).
+The rolling tire: the band and the cavity air turn with the wheel (``docs/model.md`` 11).
 
 The wheel turns at ``Omega = V / r_e`` [rad/s] about +y (positive rolling forward, a
 material point moves from theta to theta + Omega t; ``docs/architecture.md``), r_e the
@@ -248,14 +248,18 @@ class SpeedForm:
 
     @classmethod
     def build(cls, config: ModelConfig, case: str = 'deformed', wheel_angle_rad: float = 0.0,
-              fore_aft: bool = False) -> 'SpeedForm':
-        """Return the form of ``build_model(config, case, ...)`` for any rolling.speed."""
+              **inputs: bool) -> 'SpeedForm':
+        """
+        Return the form of ``build_model(config, case, ...)`` for any rolling.speed.
+
+        ``inputs`` are the input switches of ``build_model`` (``fore_aft``, ...).
+        """
         from tirecav_core.model import build_model
         still = build_model(config.with_values({'rolling.speed': 0.0}), case,
-                            wheel_angle_rad, prune=False, fore_aft=fore_aft)
+                            wheel_angle_rad, prune=False, **inputs)
         r_e = rolling_radius(config, still.contact)
         unit = build_model(config.with_values({'rolling.speed': r_e}), case,
-                           wheel_angle_rad, prune=False, fore_aft=fore_aft)
+                           wheel_angle_rad, prune=False, **inputs)
         omega = unit.spin_rad_s                                   # 1 rad/s up to round-off
         return cls(base=still.system, C1=(unit.system.C - still.system.C) / omega,
                    K2=(unit.system.K - still.system.K) / omega ** 2, rolling_radius=r_e)

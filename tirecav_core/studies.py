@@ -611,7 +611,7 @@ def run_study(name: str, config: Optional[ModelConfig] = None, case: str = 'free
 
 
 # --------------------------------------------------------------------------------------
-# Speed study: the peaks of the rolling tire against speed (issue 11, docs/model.md 10).
+# Speed study: the peaks of the rolling tire against speed (issue 11, docs/model.md 11).
 
 #: Default speeds of ``tirecav study speed`` [km/h].
 SPEEDS_KMH = tuple(float(v) for v in range(0, 131, 10))

@@ -9,7 +9,7 @@ f_010, the cavity peak of each setting, its reduction in dB, the split frequenci
 optimum length); ``radius --tuned`` writes ``radius-tuned_<case>.*``. The figures of
 merit are defined in ``tirecav_core/studies.py``.
 
-``tirecav study speed --out DIR`` (the rolling tire, ``docs/model.md`` 10) writes
+``tirecav study speed --out DIR`` (the rolling tire, ``docs/model.md`` 11) writes
 ``DIR/speed_<case>_<input>_<output>.png`` (a Campbell-style plot: the cavity and
 structural peaks of ``|output / input|`` against speed, with the rigid-wall lines
 ``f_010 -+ f_rot``), ``.csv`` (one row per speed and peak) and ``.json`` (the summary);
