@@ -75,6 +75,11 @@ _PB, _DG, _D1 = 7400, 250, 10
 _NAMESPACE = re.compile(r'(/?[A-Za-z_][A-Za-z0-9_]*)*/?')
 #: Depth of the stream QoS of the client (the node's default history depth).
 QOS_DEPTH = 1000
+#: History of both sides: KEEP_ALL, so that a reader that falls behind (a loaded machine)
+#: holds its reliable writer back instead of losing the oldest samples
+#: (docs/node.md, "QoS"); the node runs with ``qos_history: keep_all`` unless the
+#: caller's parameters say otherwise.
+QOS_HISTORY = 'keep_all'
 
 
 def _lock_dir() -> str:
@@ -196,6 +201,9 @@ def run_node(road, rate_hz: float, params: Optional[Mapping[str, object]] = None
     params : mapping, optional
         Node parameters by dotted name (``{'cavity.enabled': False}``), written to a
         parameters file; :data:`COARSE_MODEL` for a model that builds in a second.
+        ``qos_history`` defaults to ``keep_all`` here (:data:`QOS_HISTORY`): the client
+        and the node hold each other back rather than lose a sample when the machine is
+        loaded.
     namespace : str
         Namespace of the node (``/fl``): its topics are ``<namespace>/road_height`` ...
     log_dir : str, optional
@@ -241,8 +249,8 @@ def _run(road, rate_hz, params, ns, domain, work, startup_timeout_s, answer_time
     argv = node_command() + ['--ros-args']
     if ns:
         argv += ['-r', f'__ns:={ns}']
-    if params:
-        argv += ['--params-file', _params_file(os.path.join(work, 'params.yaml'), params)]
+    params.setdefault('qos_history', QOS_HISTORY)
+    argv += ['--params-file', _params_file(os.path.join(work, 'params.yaml'), params)]
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONUNBUFFERED='1')
     env.setdefault('ROS_HOME', os.path.join(work, 'ros'))
@@ -289,7 +297,7 @@ class _Client:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('tirecav_testing_client', context=self.context)
-        qos = stream_qos(QOS_DEPTH)
+        qos = stream_qos(QOS_DEPTH, QOS_HISTORY)
         self._lock = threading.Lock()
         self._received: list = []
         self.pub = self.node.create_publisher(PointStamped, f'{ns}/road_height', qos)
