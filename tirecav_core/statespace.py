@@ -40,7 +40,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 import math
 import threading
-from typing import Optional, Sequence, Tuple
+from typing import NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,6 +61,14 @@ CACHE_SIZE = 256
 #: 0.03 dB / 0.2 degrees down to 40 dB below each channel's peak (1e-3: 5e-4 of the
 #: scale, 2.8 dB / 14 degrees there) for 43 more modes (284 instead of 241).
 BAND_RTOL = 1e-5
+#: Damping coupling of two undamped modes below which :func:`undamped_basis` leaves it out,
+#: relative to their frequency gap plus both modes' own damping (|Gamma_jk| against
+#: |omega_j - omega_k| + |Gamma_jj| + |Gamma_kk|): the mixing of the two modes is about
+#: half that ratio. The modes left coupled fall into clusters decomposed one by one; on
+#: the real tire with tubes the couplings above 1e-13 of that scale are physical (the
+#: rounding floor lies below), and at 1e-10 the 482 kept modes form 157 clusters, the
+#: largest of 115 modes (a tenth of the cost of one eigen-problem of them all).
+CLUSTER_RTOL = 1e-10
 #: |lambda dt| above which a mode is integrated by the trapezoidal rule (f > fs / 4).
 STIFF = np.pi / 2.0
 #: |lambda dt| below which the hold integrals use their Taylor series.
@@ -86,6 +94,189 @@ def _first_order(system: AssembledSystem) -> Tuple[NDArray, ...]:
     Cs = np.hstack([visc.Cx, np.zeros((visc.Cx.shape[0], n))])
     Ds = visc.D + visc.Cx @ G2
     return A, Bs, Cs, Ds, G2, G3
+
+
+def _decompose(A: NDArray) -> Tuple[NDArray, NDArray, NDArray, NDArray]:
+    """
+    Return ``lam, V_bal, V_bal^-1, scale`` of a real state matrix, balanced.
+
+    ``A = diag(scale) V_bal diag(lam) V_bal^-1 diag(scale)^-1``. Diagonal balancing
+    (Parlett-Reinsch, as LAPACK dgebal): structural coordinates and acoustic pressures
+    differ by many orders of magnitude, and the eigenvector matrix of the scaled problem
+    is far better conditioned (~1e2 instead of ~1e8 for the tire), which keeps
+    W = V^-1 and the FRF accurate to ~1e-12.
+    """
+    _, (scale, _) = linalg.matrix_balance(A, permute=False, separate=True)
+    A_bal = A / scale[:, None] * scale[None, :]
+    lam, V_bal = linalg.eig(A_bal, overwrite_a=True, check_finite=False)
+    if not np.all(np.isfinite(lam)):
+        raise TirecavError('statespace: non-finite eigenvalues of the state matrix')
+    try:
+        W_bal = linalg.inv(V_bal, check_finite=False)
+    except linalg.LinAlgError:
+        raise TirecavError('statespace: the state matrix is defective (no complete set '
+                           'of eigenvectors)') from None
+    return lam, V_bal, W_bal, scale
+
+
+class UndampedBasis(NamedTuple):
+    """
+    The first-order system of :func:`undamped_basis` in kept undamped modal coordinates.
+
+    ``s' = A s + B u``, ``y = C s + D u`` with ``s = [eta_k; v_k]``; the physical
+    first-order state is ``[Vk eta_k + X v_k; Vk v_k] + S_static u`` and
+    ``s = [Lk z; Lk v]`` of the physical ``[z; v]`` (``Lk Vk = I``, ``Lk X = 0``).
+    """
+
+    A: NDArray
+    B: NDArray
+    C: NDArray
+    D: NDArray
+    G2: NDArray
+    G3: NDArray
+    Vk: NDArray
+    X: NDArray
+    Lk: NDArray
+    S_static: NDArray
+    #: Index sets of the kept modes that the damping couples (:data:`CLUSTER_RTOL`).
+    clusters: Tuple[NDArray, ...]
+    #: Undamped frequencies of every mode [Hz] and which of them are kept.
+    freq_hz: NDArray
+    kept: NDArray
+
+
+def _sandwich(Y: NDArray, X: NDArray, V: NDArray) -> NDArray:
+    """Return ``Y @ X @ V`` for a sparse ``X`` (diagonal, or few nonzero rows/columns)."""
+    if not np.any(X - np.diag(np.diag(X))):
+        return (Y * np.diag(X)[None, :]) @ V
+    rows = np.flatnonzero(np.any(X != 0.0, axis=1))
+    cols = np.flatnonzero(np.any(X != 0.0, axis=0))
+    return Y[:, rows] @ X[np.ix_(rows, cols)] @ V[cols]
+
+
+def _real_times(R: NDArray, Z: NDArray) -> NDArray:
+    """Return ``R @ Z`` for real R and complex Z (two real products, not four)."""
+    return R @ Z.real + 1j * (R @ Z.imag)
+
+
+def _times_real(Z: NDArray, R: NDArray) -> NDArray:
+    """Return ``Z @ R`` for complex Z and real R."""
+    return Z.real @ R + 1j * (Z.imag @ R)
+
+
+def undamped_basis(system: AssembledSystem, fmax_hz: float,
+                   band_rtol: float = BAND_RTOL) -> UndampedBasis:
+    """
+    Return the viscous-equivalent first-order system on a basis of undamped modes.
+
+    In the undamped modes of ``K v = omega^2 M v`` (right vectors V, ``V^-1`` their
+    left ones; :func:`tirecav_core.assembly._undamped_modes`, shared with
+    :meth:`AssembledSystem.viscous_equivalent`), ``x = z + G2 u`` with ``z = V eta``,
+    the state of ``continuous(system)`` is exactly::
+
+        eta' = v + Bz u,     v' = -Omega^2 eta - Gamma v + Bv u,     y = Cz eta + Ds u
+
+    with ``Gamma = V^-1 M^-1 C V`` (C: the viscous equivalent, coupled mapping),
+    ``Bz = -Gamma g2``, ``Bv = V^-1 M^-1 B - Omega^2 g2 + Gamma^2 g2``,
+    ``g2 = V^-1 G2``, ``Cz = Cx V``: the stiffness and mass are diagonal, only the
+    (light) damping couples the modes. The modes up to ``fmax_hz``, and those above whose
+    in-band remainder ``|Cz| (|Bv| w^2 / (Om^2 |Om^2 - w^2|) + w |Bz| / |Om^2 - w^2|)``
+    at ``w = 2 pi fmax_hz`` exceeds ``band_rtol`` times the static gain of the channel
+    group (forces or moments), are kept; the others (d) are residualized (their
+    derivatives set to zero, singular perturbation: Kokotovic, Khalil and O'Reilly,
+    *Singular Perturbation Methods in Control*, 1986, ch. 2): ``v_d = -Bz_d u``,
+    ``eta_d = Omega_d^-2 ((Bv_d + Gamma_dd Bz_d) u - Gamma_dk v_k)``. The kept modes
+    then feel ``+ Gamma_kd Bz_d u`` and the output gains ``-Cz_d Omega_d^-2 Gamma_dk v_k``
+    and the static part of the residualized ones: the static gain is exact, and what is
+    lost is the dynamics of the residualized modes (the in-band remainder above) and
+    their damping coupling's frequency dependence. Cost: one n x n undamped
+    eigen-decomposition instead of the 2n x 2n first-order one.
+
+    Parameters
+    ----------
+    system : AssembledSystem
+        Second-order system; its undamped eigenvalues must be real and positive.
+    fmax_hz : float
+        Highest undamped frequency always kept [Hz], > 0.
+    band_rtol : float
+        Relative remainder above which a mode beyond ``fmax_hz`` stays.
+
+    """
+    from tirecav_core.assembly import _undamped_modes
+    if not (fmax_hz > 0.0):
+        raise TirecavError(f'undamped_basis: fmax_hz must be positive, got {fmax_hz!r}')
+    m = np.abs(np.diag(system.M))
+    sc = np.where(m > 0, 1.0 / np.sqrt(np.where(m > 0, m, 1.0)), 1.0)
+    S = sc[:, None] * sc[None, :]
+    Ms, Ks = system.M * S, system.K * S
+    w2, V, Vinv = _undamped_modes(Ms, Ks)
+    if np.iscomplexobj(w2):
+        raise TirecavError('undamped_basis: the undamped system has complex eigenvalues')
+    n_in = system.B.shape[1]
+    # Y = V^-1 Ms^-1: one solve serves the loss, the damping and the inputs
+    Y = linalg.solve(Ms.T, Vinv.T, check_finite=False).T
+    gamma = _sandwich(Y, system.C * S, V)
+    if np.any(system.K_loss):
+        # the coupled mapping of AssembledSystem.viscous_equivalent, in modal form:
+        # E = V^-1 M^-1 K_loss V becomes E_jk / sqrt(omega_j omega_k)
+        w = np.sqrt(w2)
+        gamma = gamma + _sandwich(Y, system.K_loss * S, V) / np.sqrt(np.outer(w, w))
+    bm = Y @ (sc[:, None] * system.B)
+    g2 = Y @ (sc[:, None] * system.B_acc)
+    Bz = -gamma @ g2
+    Bv = bm - w2[:, None] * g2 - gamma @ Bz
+    Cz = (system.Cx * sc[None, :]) @ V
+    G2 = sc[:, None] * (V @ g2)
+    G3 = sc[:, None] * (V @ (gamma @ g2))
+    Ds = system.D + Cz @ g2
+    # static gain per channel group, the scale of the remainder
+    eta0 = (Bv + gamma @ Bz) / w2[:, None]
+    H0 = np.abs(Cz @ eta0 + Ds)
+    scale = np.zeros_like(H0)
+    for g in (np.arange(min(3, H0.shape[0])), np.arange(3, H0.shape[0])):
+        if g.size:
+            scale[g] = H0[g].max(axis=0)
+    wb = 2.0 * np.pi * fmax_hz
+    kept = w2 <= wb * wb
+    gap = np.maximum(np.abs(w2 - wb * wb), 1e-300)
+    rem = np.abs(Cz)[:, :, None] * (
+        np.abs(Bv)[None] * (wb * wb / (w2 * gap))[None, :, None]
+        + np.abs(Bz)[None] * (wb / gap)[None, :, None])
+    share = (rem / np.maximum(scale, 1e-300)[:, None, :]).max(axis=(0, 2))
+    kept |= share > band_rtol
+    k = np.flatnonzero(kept)
+    d = np.flatnonzero(~kept)
+    nk = k.size
+    g_kk = gamma[np.ix_(k, k)]
+    g_kd = gamma[np.ix_(k, d)]
+    g_dk = gamma[np.ix_(d, k)]
+    g_dd = gamma[np.ix_(d, d)]
+    A = np.zeros((2 * nk, 2 * nk))
+    A[:nk, nk:] = np.eye(nk)
+    A[nk:, :nk] = -np.diag(w2[k])
+    A[nk:, nk:] = -g_kk
+    B = np.vstack([Bz[k], Bv[k] + g_kd @ Bz[d]])
+    inv_w2d = 1.0 / w2[d]
+    eta_d = inv_w2d[:, None] * (Bv[d] + g_dd @ Bz[d])           # per unit input
+    out_v = -(Cz[:, d] * inv_w2d[None, :]) @ g_dk                # velocity output
+    C = np.hstack([Cz[:, k], out_v])
+    D = Ds + Cz[:, d] @ eta_d
+    Vd = V[:, d]
+    X = -sc[:, None] * ((Vd * inv_w2d[None, :]) @ g_dk)
+    S_static = np.vstack([sc[:, None] * (Vd @ eta_d), -sc[:, None] * (Vd @ Bz[d])])
+    # modes the damping couples, directly or through others: one small eigen-problem each
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+    w_k = np.sqrt(w2[k])
+    d_k = np.abs(np.diag(g_kk))
+    link = np.abs(g_kk) > CLUSTER_RTOL * (np.abs(w_k[:, None] - w_k[None, :])
+                                          + d_k[:, None] + d_k[None, :])
+    _, label = connected_components(csr_matrix(link), directed=False)
+    clusters = tuple(np.flatnonzero(label == c) for c in range(label.max() + 1))
+    return UndampedBasis(A=A, B=B, C=C, D=D, G2=G2, G3=G3, Vk=sc[:, None] * V[:, k],
+                         X=X, Lk=Vinv[k] / sc[None, :],
+                         S_static=S_static.reshape(-1, n_in), clusters=clusters,
+                         freq_hz=np.sqrt(w2) / (2.0 * np.pi), kept=kept)
 
 
 def continuous(system: AssembledSystem) -> Tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -274,7 +465,8 @@ class ModalStateSpace:
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
     @classmethod
-    def from_system(cls, system: AssembledSystem) -> 'ModalStateSpace':
+    def from_system(cls, system: AssembledSystem, basis_fmax_hz: Optional[float] = None,
+                    band_rtol: float = BAND_RTOL) -> 'ModalStateSpace':
         """
         Build the modal form of ``continuous(system)``.
 
@@ -282,49 +474,84 @@ class ModalStateSpace:
         ----------
         system : AssembledSystem
             Second-order system (loss factors become viscous damping).
+        basis_fmax_hz : float, optional
+            None (default): the exact decomposition of the complete first-order matrix.
+            A frequency [Hz]: the damped modes in the basis of the undamped modes up to
+            it (plus the undamped modes above it whose in-band remainder exceeds
+            ``band_rtol``), the other undamped modes residualized
+            (:func:`undamped_basis`); an approximation whose error
+            ``docs/time-domain.md`` states, for systems too large to decompose whole.
+        band_rtol : float
+            With ``basis_fmax_hz``: relative remainder at ``basis_fmax_hz`` above which
+            an undamped mode beyond it stays in the basis.
 
         """
+        if basis_fmax_hz is not None:
+            basis = undamped_basis(system, basis_fmax_hz, band_rtol)
+            return cls._from_first_order(system, basis.A, basis.B, basis.C, basis.D,
+                                         basis.G2, basis.G3, basis)
         A, Bs, Cs, Ds, G2, G3 = _first_order(system)
-        # Diagonal balancing (Parlett-Reinsch, as LAPACK dgebal): structural coordinates
-        # and acoustic pressures differ by many orders of magnitude, and the eigenvector
-        # matrix of the scaled problem is far better conditioned (~1e2 instead of ~1e8
-        # for the tire), which keeps W = V^-1 and the FRF accurate to ~1e-12.
-        _, (scale, _) = linalg.matrix_balance(A, permute=False, separate=True)
-        A_bal = A / scale[:, None] * scale[None, :]
-        lam_all, V_bal = linalg.eig(A_bal)
-        if not np.all(np.isfinite(lam_all)):
-            raise TirecavError('statespace: non-finite eigenvalues of the state matrix')
+        return cls._from_first_order(system, A, Bs, Cs, Ds, G2, G3)
+
+    @classmethod
+    def _from_first_order(cls, system: AssembledSystem, A: NDArray, Bs: NDArray,
+                          Cs: NDArray, Ds: NDArray, G2: NDArray, G3: NDArray,
+                          basis: Optional[UndampedBasis] = None) -> 'ModalStateSpace':
+        """
+        Decompose ``s' = A s + Bs u``, ``y = Cs s + Ds u`` into the modal form.
+
+        ``basis`` maps the state of A to the physical first-order state and back, and
+        holds the quasi-static state of what A leaves out (None: A is in the physical
+        state itself).
+        """
+        if basis is None:
+            lam_all, V_bal, W_bal, scale = _decompose(A)
+        else:
+            # block diagonal up to CLUSTER_RTOL: one eigen-problem per cluster of modes
+            nk = basis.Vk.shape[1]
+            lam_all = np.empty(2 * nk, dtype=complex)
+            V_bal = np.zeros((2 * nk, 2 * nk), dtype=complex)
+            W_bal = np.zeros((2 * nk, 2 * nk), dtype=complex)
+            scale = np.ones(2 * nk)
+            for c in basis.clusters:
+                ii = np.concatenate([c, c + nk])
+                lam_c, V_c, W_c, s_c = _decompose(A[np.ix_(ii, ii)])
+                lam_all[ii] = lam_c
+                V_bal[np.ix_(ii, ii)] = V_c * s_c[:, None]
+                W_bal[np.ix_(ii, ii)] = W_c / s_c[None, :]
         keep = lam_all.imag >= 0.0
         n_pair = int(np.sum(lam_all.imag > 0.0))
         if n_pair != int(np.sum(lam_all.imag < 0.0)):
             raise TirecavError('statespace: eigenvalues of the real state matrix are not in '
                                'conjugate pairs')
-        try:
-            W_bal = linalg.inv(V_bal)
-        except linalg.LinAlgError:
-            raise TirecavError('statespace: the state matrix is defective (no complete set '
-                               'of eigenvectors)') from None
-        V_all = V_bal * scale[:, None]
-        W_all = W_bal / scale[None, :]
         idx = np.flatnonzero(keep)
         lam = lam_all[idx]
         order = np.lexsort((lam.real, np.abs(lam.imag), np.abs(lam)))
         idx = idx[order]
         lam = lam_all[idx]
-        V = V_all[:, idx]
-        W = W_all[idx]
+        V = V_bal[:, idx] * scale[:, None]
+        W = W_bal[idx] / scale[None, :]
         real = lam.imag == 0.0
         weight = np.where(real, 1.0, 2.0)
         b = W @ Bs
         c = Cs @ V
+        if basis is not None:
+            nk = basis.Vk.shape[1]
+            top, bottom = V[:nk], V[nk:]
+            V = np.vstack([_real_times(basis.Vk, top) + _real_times(basis.X, bottom),
+                           _real_times(basis.Vk, bottom)])
+            W = np.hstack([_times_real(W[:, :nk], basis.Lk),
+                           _times_real(W[:, nk:], basis.Lk)])
         # A real eigenvalue has a real eigenvector; drop the rounding residue of inv().
         lam = np.where(real, lam.real, lam)
         V[:, real] = V[:, real].real
         W[real] = W[real].real
         b[real] = b[real].real
         c[:, real] = c[:, real].real
+        S_static = (basis.S_static if basis is not None
+                    else np.zeros((V.shape[0], Bs.shape[1])))
         return cls(lam=lam, weight=weight, b=b, c=c, D=Ds, V=V, W=W,
-                   S_static=np.zeros_like(Bs), G2=G2, G3=G3,
+                   S_static=S_static, G2=G2, G3=G3,
                    state_labels=tuple(system.state_labels),
                    input_names=tuple(system.input_names),
                    output_names=tuple(system.output_names))
@@ -363,8 +590,9 @@ class ModalStateSpace:
         cw = self.c * (0.5 * self.weight)
         r = 1.0 / (s[:, None] - self.lam[None, :])
         rc = 1.0 / (s[:, None] - np.conj(self.lam)[None, :])
-        out = np.einsum('ok,fk,ka->foa', cw, r, self.b)
-        out += np.einsum('ok,fk,ka->foa', np.conj(cw), rc, np.conj(self.b))
+        # batched matrix products (BLAS) rather than a three-operand einsum
+        out = np.matmul(cw[None] * r[:, None, :], self.b[None])
+        out += np.matmul(np.conj(cw)[None] * rc[:, None, :], np.conj(self.b)[None])
         return out + self.D[None]
 
     def dc_gain(self) -> NDArray:

@@ -10,7 +10,7 @@ from tirecav_core.errors import InputError, TirecavError
 from tirecav_core.model import build_model
 from tirecav_core.simulation import HOLD
 from tirecav_core.statespace import (BAND_RTOL, continuous, CUBIC_LEBESGUE_MAX, lagrange_nodes,
-                                     lebesgue_constant, ModalStateSpace)
+                                     lebesgue_constant, ModalStateSpace, undamped_basis)
 
 FS = 10000.0                     # sampling rate of the node [Hz]
 BAND = np.linspace(10.0, 500.0, 491)
@@ -362,6 +362,119 @@ def test_reduction_keeps_static_gain_synthetic():
     dc = modal.dc_gain()
     # static correction is exact; only rounding remains
     assert np.max(np.abs(red.dc_gain() - dc)) < 1e-12 * np.max(np.abs(dc))
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2], ids=['seed0', 'seed1', 'seed2'])
+def test_undamped_basis_with_every_mode_is_the_exact_decomposition(seed):
+    """
+    With no mode residualized the undamped-mode basis is a change of coordinates.
+
+    The first-order matrix in undamped modal coordinates is similar to the physical
+    one, so FRF, static gain, eigenvalues and the physical-state maps equal the exact
+    decomposition's to rounding: 1e-9 of the channel-group scale (two different
+    eigen-solvers on a pencil whose masses span 1e-6 to 1).
+    """
+    system = synthetic(seed)
+    exact = ModalStateSpace.from_system(system)
+    basis = ModalStateSpace.from_system(system, basis_fmax_hz=1e9)
+    assert basis.n_modes == exact.n_modes
+    assert rel_error(basis.frf(BAND), exact.frf(BAND)) < 1e-9
+    np.testing.assert_allclose(np.sort_complex(basis.lam), np.sort_complex(exact.lam),
+                               rtol=1e-9)
+    np.testing.assert_allclose(basis.G2, exact.G2, rtol=0, atol=1e-12 * np.abs(exact.G2).max())
+    np.testing.assert_allclose(basis.G3, exact.G3, rtol=0, atol=1e-9 * np.abs(exact.G3).max())
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=system.n_states) * 1e-6
+    xd = rng.normal(size=system.n_states) * 1e-3
+    u = np.array([1e-3, -2e-3])
+    y, ye = (m.output(m.from_physical(x, xd, u), u) for m in (basis, exact))
+    assert np.max(np.abs(y - ye)) < 1e-9 * np.max(np.abs(ye))
+    xb, xdb = basis.to_physical(basis.from_physical(x, xd, u), u)
+    np.testing.assert_allclose(xb, x, rtol=0, atol=1e-9 * np.abs(x).max())
+    np.testing.assert_allclose(xdb, xd, rtol=0, atol=1e-9 * np.abs(xd).max())
+
+
+def test_undamped_basis_residualization_keeps_the_static_gain():
+    """
+    Residualized undamped modes keep their static part: the DC gain is exact.
+
+    Half the modes of the synthetic system lie above 500 Hz; with ``band_rtol=inf`` all of
+    them are residualized (singular perturbation keeps the static gain exactly: only
+    rounding remains, 1e-12 of the largest entry), and the physical state at rest
+    under a constant input is the exact one's.
+    """
+    system = synthetic(4, n_s=10, n_a=4)
+    exact = ModalStateSpace.from_system(system)
+    basis = undamped_basis(system, 500.0, band_rtol=np.inf)
+    assert 0 < np.sum(basis.kept) < basis.kept.size
+    reduced = ModalStateSpace.from_system(system, basis_fmax_hz=500.0, band_rtol=np.inf)
+    assert reduced.n_modes < exact.n_modes
+    dc = exact.dc_gain()
+    assert np.max(np.abs(reduced.dc_gain() - dc)) < 1e-12 * np.max(np.abs(dc))
+    u = np.array([1e-3, 2e-3])
+    x_r, _ = reduced.to_physical(reduced.equilibrium(u), u)
+    x_e, _ = exact.to_physical(exact.equilibrium(u), u)
+    np.testing.assert_allclose(x_r, x_e, rtol=0, atol=1e-12 * np.abs(x_e).max())
+
+
+def test_undamped_basis_clusters_equal_one_eigen_problem(monkeypatch):
+    """
+    Decomposing the damping-coupled clusters one by one equals one eigen-problem of all.
+
+    The small tire with tubes (153 coordinates, 152 kept modes) splits into 66 clusters
+    at CLUSTER_RTOL; with CLUSTER_RTOL = 0 only exact zeros separate them (3 clusters).
+    The couplings left out are below 1e-10 of the frequency gap plus the damping, so
+    the modes mix by less than that: FRF equal to 1e-9 of the largest entry (measured
+    1.3e-12).
+    """
+    from tirecav_core import statespace
+    from tirecav_core.parameters import ModelConfig
+    cfg = ModelConfig.default().with_values({
+        'model.structure_fmax_hz': 500.0, 'model.cavity_fmax_hz': 900.0,
+        'controls.secondary_cavities.enabled': True})
+    system = build_model(cfg, wheel_angle_rad=0.3).system
+    clustered = ModalStateSpace.from_system(system, basis_fmax_hz=600.0)
+    assert len(undamped_basis(system, 600.0).clusters) > 10
+    monkeypatch.setattr(statespace, 'CLUSTER_RTOL', 0.0)
+    assert len(undamped_basis(system, 600.0).clusters) < 10
+    whole = ModalStateSpace.from_system(system, basis_fmax_hz=600.0)
+    H, Hw = clustered.frf(BAND), whole.frf(BAND)
+    assert np.max(np.abs(H - Hw)) < 1e-9 * np.max(np.abs(Hw))
+
+
+@pytest.mark.slow
+def test_undamped_basis_of_the_real_tire_with_tubes_against_the_exact_decomposition():
+    """
+    The real tire's tube grid in the undamped-mode basis against the exact decomposition.
+
+    The variants as the factory builds them (reduced to reduction.fmax_hz, silent
+    outputs dropped) at three wheel angles with the tubes (0, 15 deg and 105 deg, which
+    is neither its own mirror image nor one of the others') and at 15 deg with the
+    acoustic damping too. Measured: FRF over 10-500 Hz within 2e-7 of the channel-group
+    scale, eigenvalues below 400 Hz within 1e-8 (relative). Bounds: 1e-6 for the FRF (five
+    times the measurement and still a hundredth of the reduction's own in-band error
+    BAND_RTOL), 1e-7 for the eigenvalues (the residualized modes' damping coupling
+    moves an eigenvalue by about |Gamma_kd|^2 / (omega_d^2 - omega_k^2), second order
+    in the loss factors).
+    """
+    from tirecav_core.parameters import ModelConfig
+    from tirecav_core.variants import SILENT_RTOL
+    cfg = ModelConfig.default().with_values({'controls.secondary_cavities.enabled': True})
+    fmax = cfg.values['reduction.fmax_hz']
+    cases = [(0.0, False), (15.0, False), (105.0, False), (15.0, True)]
+    for angle_deg, damping in cases:
+        system = build_model(cfg.with_values({'controls.acoustic_damping.enabled': damping}),
+                             wheel_angle_rad=np.deg2rad(angle_deg)).system
+        assert system.n_states > 1000           # the two families coupled by the tubes
+        exact = ModalStateSpace.from_system(system).reduce(fmax, rtol=SILENT_RTOL)
+        basis = ModalStateSpace.from_system(system, basis_fmax_hz=fmax).reduce(
+            fmax, rtol=SILENT_RTOL)
+        assert rel_error(basis.frf(BAND), exact.frf(BAND)) < 1e-6, (angle_deg, damping)
+        low = exact.lam[np.abs(exact.lam) < 2 * np.pi * 400.0]
+        assert low.size > 50
+        nearest = np.min(np.abs(low[:, None] - basis.lam[None, :]), axis=1)
+        assert np.max(nearest / np.abs(low)) < 1e-7, (angle_deg, damping)
+        assert np.sum(np.abs(basis.lam) < 2 * np.pi * 400.0) == low.size
 
 
 # ---------------------------------------------------------------- the real tire model
