@@ -2,8 +2,9 @@
 The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder='process'``).
 
 ``python -m tirecav_core.variant_builder`` reads JSON lines on standard input: first
-``{"config": values, "case": case, "store": root}``, then any number of ``{"keys":
-[key, ...]}`` (or ``{"first": [key, ...]}``: those before everything queued); it builds
+``{"config": values, "case": case, "store": root, "basis_min_states": n}``, then any
+number of ``{"keys": [key, ...]}`` (or ``{"first": [key, ...]}``: those before
+everything queued); it builds
 each key into the store and answers ``{"done": key}`` or ``{"error": key, "message":
 text}`` on standard output, one line each, in the order it finishes them, on
 :data:`WORKERS` threads. It runs only on idle CPU (SCHED_IDLE, nice 19), and builds of
@@ -24,7 +25,8 @@ import threading
 from typing import Deque
 
 from tirecav_core.parameters import ModelConfig
-from tirecav_core.variants import VariantFactory, VariantKey, VariantStore
+from tirecav_core.variants import (BASIS_MIN_STATES, VariantFactory, VariantKey,
+                                   VariantStore)
 
 #: Threads that build at once. One: with two, a grid angle could be decomposed before
 #: its mirror partner was built instead of reflected from it, so which way a variant is
@@ -50,7 +52,9 @@ def main() -> int:
         return 0
     init = json.loads(first)
     factory = VariantFactory(ModelConfig.from_params(init['config']), init['case'],
-                             store=VariantStore(init['store']))
+                             store=VariantStore(init['store']),
+                             basis_min_states=init.get('basis_min_states',
+                                                       BASIS_MIN_STATES))
     queue: Deque[VariantKey] = deque()
     ready = threading.Condition()
     closed = [False]

@@ -54,6 +54,15 @@ SILENT_RTOL = 1e-6
 #: Version of the store's layout; part of every store scope.
 STORE_FORMAT = 1
 
+#: Assembled systems with more coordinates than this are decomposed in the basis of
+#: their undamped modes up to ``reduction.fmax_hz`` (``ModalStateSpace.from_system(...,
+#: basis_fmax_hz=...)``): the real tire with the tubes (1124 coordinates, the two
+#: symmetry families coupled) in about a sixth of the time of the whole 2n x 2n
+#: eigen-problem, its FRF within 2e-7 of the channel scale of the exact one over
+#: 10-500 Hz (``docs/time-domain.md``). Smaller systems (the real tire without tubes:
+#: 561) take the exact decomposition, which costs them little.
+BASIS_MIN_STATES = 800
+
 #: Parameters that never change a variant (node plumbing): left out of the store scope.
 NODE_ONLY = ('wheel_joint', 'frame_id', 'max_gap_s', 'qos_depth', 'qos_history',
              'diagnostics_period_s', 'variant_cache_dir', 'output.wheel_side',
@@ -174,12 +183,14 @@ def code_digest() -> str:
     return h.hexdigest()
 
 
-def scope_of(config: ModelConfig, case: str) -> str:
+def scope_of(config: ModelConfig, case: str,
+             basis_min_states: int = BASIS_MIN_STATES) -> str:
     """
     Return the store scope of a configuration: a digest of what shapes its variants.
 
-    Every parameter but :data:`NODE_ONLY`, the case, the reduction tolerance, the store
-    format and :func:`code_digest` enter it, so a changed tire or a changed build never
+    Every parameter but :data:`NODE_ONLY`, the case, the reduction tolerance, the size
+    above which the undamped-mode basis is used, the store format and
+    :func:`code_digest` enter it, so a changed tire or a changed build never
     reads a stale variant. The store holds left-hand wheels only: a right-hand one is the
     same variant with its outputs mirrored (:func:`side_variant`), so the four wheels of
     a car share one scope.
@@ -187,6 +198,7 @@ def scope_of(config: ModelConfig, case: str) -> str:
     values = {k: (list(v) if isinstance(v, (list, tuple)) else v)
               for k, v in sorted(config.values.items()) if k not in NODE_ONLY}
     text = json.dumps({'values': values, 'case': case, 'silent_rtol': SILENT_RTOL,
+                       'basis_min_states': int(basis_min_states),
                        'format': STORE_FORMAT, 'code': code_digest()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
@@ -370,6 +382,9 @@ class VariantFactory:
         Where :meth:`request` builds: ``thread`` (a background thread of this process,
         lowest CPU priority) or ``process`` (a separate process, which needs no store:
         without one it uses a temporary store removed by :meth:`close`).
+    basis_min_states : int
+        Systems with more coordinates than this take the undamped-mode basis
+        (:data:`BASIS_MIN_STATES`); a builder process gets the same value.
 
     Notes
     -----
@@ -382,11 +397,16 @@ class VariantFactory:
     """
 
     def __init__(self, config: ModelConfig, case: str = 'deformed', *,
-                 store: Optional[VariantStore] = None, builder: str = 'thread') -> None:
+                 store: Optional[VariantStore] = None, builder: str = 'thread',
+                 basis_min_states: int = BASIS_MIN_STATES) -> None:
         if builder not in ('thread', 'process'):
             raise ValueError(f"builder: expected 'thread' or 'process', got {builder!r}")
+        if int(basis_min_states) != basis_min_states or basis_min_states < 0:
+            raise ValueError(f'basis_min_states: expected an integer >= 0, got '
+                             f'{basis_min_states!r}')
         self.config = config
         self.case = case
+        self.basis_min_states = int(basis_min_states)
         #: The wheel side of the outputs; variants are built left-handed (side_variant).
         self.side = config.wheel_side
         self._left_config = config.with_values({'output.wheel_side': 'left'})
@@ -400,7 +420,8 @@ class VariantFactory:
         if store is None and builder == 'process':
             store = self._own_store = VariantStore(tempfile.mkdtemp(prefix='tirecav-variants-'))
         self.store = store
-        self.scope = scope_of(config, case) if store is not None else ''
+        self.scope = (scope_of(config, case, self.basis_min_states) if store is not None
+                      else '')
         self._builder_kind = builder
         self._lock = threading.Lock()
         self._variants: Dict[VariantKey, Variant] = {}
@@ -670,8 +691,10 @@ class VariantFactory:
                 with self._lock:
                     self.mirrored.append(key)
         if modal is None:
-            modal = ModalStateSpace.from_system(model.system).reduce(self.fmax_hz,
-                                                                     rtol=SILENT_RTOL)
+            basis = (self.fmax_hz if model.system.n_states > self.basis_min_states
+                     else None)
+            modal = ModalStateSpace.from_system(model.system, basis_fmax_hz=basis).reduce(
+                self.fmax_hz, rtol=SILENT_RTOL)
             with self._lock:
                 modal = self._modal_by_digest.setdefault(digest, modal)
         with self._lock:
@@ -770,7 +793,8 @@ class _BuilderProcess:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, env=env,
             text=True, bufsize=1, close_fds=True)
         self._write({'config': _jsonable(factory.config.values), 'case': factory.case,
-                     'store': factory.store.root})
+                     'store': factory.store.root,
+                     'basis_min_states': factory.basis_min_states})
         self._listener = threading.Thread(target=self._listen, daemon=True,
                                           name='tirecav-variants-listener')
         self._listener.start()

@@ -166,3 +166,36 @@ def test_a_right_hand_wheel_shares_the_left_hand_store(config, reference, tmp_pa
     H, Hd = right.modal.frf(F), direct.frf(F)
     assert np.max(np.abs(H - Hd)) <= 1e-12 * np.max(np.abs(Hd))
     np.testing.assert_array_equal(right.preload, model.preload)
+
+
+def test_the_undamped_basis_grid_reflects_and_builds_in_a_process(config, tmp_path):
+    """
+    With the undamped-mode basis (basis_min_states=0) the grid behaves as the exact one.
+
+    Reflected variants equal the basis decomposition of their own assembly (FRF to 1e-9
+    of the largest entry: two decompositions' rounding, as for the exact grid), a builder
+    process makes the same variants as this thread, and the store scope tells the two
+    decompositions apart.
+    """
+    from tirecav_core.model import build_model
+    from tirecav_core.statespace import ModalStateSpace
+    from tirecav_core.variants import SILENT_RTOL
+    here = VariantFactory(config, basis_min_states=0)
+    grid = {k: here.get(k) for k in here.grid_keys(TUBES)}
+    assert here.mirrored
+    for key in here.mirrored:
+        variant = grid[key]
+        system = build_model(config, wheel_angle_rad=variant.angle_rad).system
+        direct = ModalStateSpace.from_system(system, basis_fmax_hz=here.fmax_hz).reduce(
+            here.fmax_hz, rtol=SILENT_RTOL)
+        H, Hd = variant.modal.frf(F), direct.frf(F)
+        assert np.max(np.abs(H - Hd)) <= 1e-9 * np.max(np.abs(Hd)), key
+    assert scope_of(config, 'deformed', 0) != scope_of(config, 'deformed')
+    factory = VariantFactory(config, store=VariantStore(str(tmp_path)), builder='process',
+                             basis_min_states=0)
+    try:
+        keys = factory.grid_keys(TUBES)
+        for key, future in zip(keys, factory.request(keys)):
+            assert_same_variant(future.result(timeout=300.0), grid[key])
+    finally:
+        factory.close()
