@@ -4,14 +4,14 @@ The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder=
 ``python -m tirecav_core.variant_builder`` reads JSON lines on standard input: first
 ``{"config": values, "case": case, "store": root, "basis_min_states": n}``, then any
 number of ``{"keys": [key, ...]}`` (or ``{"first": [key, ...]}``: those before
-everything queued); it builds
-each key into the store and answers ``{"done": key}`` or ``{"error": key, "message":
-text}`` on standard output, one line each, in the order it finishes them, on
-:data:`WORKERS` threads. It runs only on idle CPU (SCHED_IDLE, nice 19), and builds of
-one store take turns across processes (:meth:`VariantStore.build_turn`). A key that
-another process is building (its store lock is taken) is put back at the end of the
-queue; the last keys are waited for. It ends when its standard input closes (the
-factory closed, or the process that started it ended).
+everything queued); it builds each key into the store and answers ``{"done": key}`` or
+``{"error": key, "message": text}`` on standard output, one line each, in the order it
+finishes them, on :data:`WORKERS` threads. It runs only on idle CPU (SCHED_IDLE, nice
+19), and the builds of one store share :data:`~tirecav_core.variants.BUILD_SLOTS` slots
+(one per core) across processes (:meth:`VariantStore.build_turn`). A key that another
+process is building (its store lock is taken) is put back at the end of the queue; the
+last keys are waited for. It ends when its standard input closes (the factory closed,
+or the process that started it ended).
 """
 
 from __future__ import annotations
@@ -28,10 +28,9 @@ from tirecav_core.parameters import ModelConfig
 from tirecav_core.variants import (BASIS_MIN_STATES, VariantFactory, VariantKey,
                                    VariantStore)
 
-#: Threads that build at once. One: with two, a grid angle could be decomposed before
-#: its mirror partner was built instead of reflected from it, so which way a variant is
-#: made (and its last digits, ~1e-9 of the FRF on the real tire) would depend on timing.
-#: Several builders of one store (the wheels of a car) still build in parallel.
+#: Threads that build at once. One: the builders of the other wheels of a car take the
+#: other build slots of the store (``variants.BUILD_SLOTS``). Which way a grid variant is
+#: made (decomposed or reflected) does not depend on timing (``VariantFactory._mirrored``).
 WORKERS = 1
 
 
@@ -108,9 +107,9 @@ def main() -> int:
             if factory.store.contains(factory.scope, key):
                 variant = factory.get(key)
             else:
-                # one build at a time per store and machine: the builders of the four
-                # wheels take turns instead of four eigen-decompositions at once
-                # thrashing the caches the streams run in
+                # one build per core and store: the builders of the four wheels take
+                # turns instead of four eigen-decompositions at once thrashing the
+                # caches the streams run in
                 with factory.store.build_turn():
                     variant = factory.get(key) if wait else factory.try_get(key)
         except Exception as exc:        # report and go on with the rest of the queue

@@ -54,6 +54,13 @@ SILENT_RTOL = 1e-6
 #: Version of the store's layout; part of every store scope.
 STORE_FORMAT = 1
 
+#: Builds that run at once on one store, across processes (the builders of the four
+#: wheels of a car share a store): one per core. Builders run only on idle CPU
+#: (SCHED_IDLE), so a second one takes what the streams and the first leave of the
+#: other core; a build is a few seconds of one core, and one at a time left a core
+#: partly idle while the grid filled.
+BUILD_SLOTS = max(1, os.cpu_count() or 1)
+
 #: Assembled systems with more coordinates than this are decomposed in the basis of
 #: their undamped modes up to ``reduction.fmax_hz`` (``ModalStateSpace.from_system(...,
 #: basis_fmax_hz=...)``): the real tire with the tubes (1124 coordinates, the two
@@ -297,8 +304,13 @@ class VariantStore:
                 shutil.rmtree(tmp, ignore_errors=True)
 
     def build_turn(self) -> '_FileLock':
-        """Return the store-wide building lock, taken (one build at a time, all processes)."""
-        lock = _FileLock(os.path.join(self.root, '.building.lock'))
+        """Return one of the store's :data:`BUILD_SLOTS` building slots, taken (all processes)."""
+        paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(BUILD_SLOTS)]
+        for path in paths:
+            lock = _FileLock(path)
+            if lock.acquire(False):
+                return lock
+        lock = _FileLock(paths[os.getpid() % len(paths)])
         lock.acquire(True)
         return lock
 
@@ -712,18 +724,28 @@ class VariantFactory:
         at m with the sine-type coordinates negated, the tubes renumbered and the
         antisymmetric wrench components negated. That is checked entry by entry on the
         assembled matrices (:func:`mirror_transform`); only then is the modal system at
-        m transformed (:func:`mirror_modal`), exactly, instead of decomposed again.
+        m transformed (:func:`mirror_modal`), exactly, instead of decomposed again. Of
+        each pair the angle earlier in :func:`_grid_order` is decomposed and the other
+        reflected from it (built first when it is not yet).
         """
         partner = self._mirror.get(key.angle_index)
         if partner is None or partner[0] == key.angle_index:
             return None
+        rank = _grid_order(self.n_angles)
+        if rank.index(partner[0]) > rank.index(key.angle_index):
+            return None             # the pair's source, decomposed
         source_key = VariantKey.of(key.combo, partner[0])
         with self._lock:
             source = self._left.get(source_key)
         if source is None and self.store is not None:
             source = self.store.load(self.scope, source_key)
         if source is None:
-            return None
+            # The source first, whoever asks first and however many build at once: which
+            # way a variant is made (and its last digits) never depends on timing.
+            try:
+                source = self.get(source_key)
+            except Exception:       # the source's failure is its own key's to report
+                return None
         source_system = self._model(key.combo, source.angle_rad).system
         found = mirror_transform(source_system, model.system, partner[1])
         if found is None:
