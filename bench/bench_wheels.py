@@ -195,6 +195,9 @@ def phase(kind: str, n_nodes: int, rate_hz: float, duration_s: float, tubes: boo
     for c in clients:
         c.wait(timeout=700.0)
     mem_ready = {w: memory_mb(p.pid) for w, p in procs.items()}
+    builders_ready = {w: sum(cpu_seconds(c) for c in children(p.pid))
+                      for w, p in procs.items()}
+    nodes_total = {w: cpu_seconds(p.pid) for w, p in procs.items()}
     results = {w: json.load(open(outs[w], encoding='utf-8')) for w in wheels}
     stream_s = wall1 - wall0
     for p in procs.values():
@@ -202,6 +205,7 @@ def phase(kind: str, n_nodes: int, rate_hz: float, duration_s: float, tubes: boo
     shutil.rmtree(store, ignore_errors=True)
     return {'cpu_percent': {w: 100.0 * (cpu1[w] - cpu0[w]) / stream_s for w in wheels},
             'builder_cpu_s': builders, 'memory_mb': mem, 'memory_ready_mb': mem_ready,
+            'builder_cpu_at_end_s': builders_ready, 'node_cpu_at_end_s': nodes_total,
             'clients': results,
             'elapsed_s': time.monotonic() - started}
 
@@ -257,6 +261,10 @@ def main() -> int:
                 if args.wait_ready:
                     print('    every variant ready after [s from start] ' + ', '.join(
                         f'{w}: {"-" if s is None else f"{s:.1f}"}' for w, s in ready.items()))
+                    print(f'    CPU from start to ready: builders '
+                          f'{sum(nodes["builder_cpu_at_end_s"].values()):.1f} s, nodes '
+                          f'{sum(nodes["node_cpu_at_end_s"].values()):.1f} s in all (the '
+                          f'nodes build the variants that do not turn with the wheel)')
                 stages = [('end of stream', mem)]
                 if args.wait_ready:
                     stages.append(('all variants ready', nodes['memory_ready_mb']))

@@ -1,0 +1,119 @@
+"""
+Benchmark of one rotating-tube grid variant: the previous decomposition against the current.
+
+``.venv/bin/python bench/bench_variant.py [--angle 15] [--config FILE]``
+
+The real tire with the tubes at one wheel angle of the grid, acoustic damping off and
+then on (the two variants of one angle, which share the undamped modes), built three
+ways in the same process, each from an empty undamped-mode cache:
+
+1. baseline, the previous path: the undamped modes of the pencil by the QZ algorithm
+   (``scipy.linalg.eig(K, M)``), then the eigen-decomposition of the whole first-order
+   matrix and its inverse;
+2. the exact path now: the undamped modes from the standard eigen-problem of
+   ``M^-1 K`` (``assembly._undamped_modes``), then the same whole first-order problem;
+3. the undamped-mode basis (``ModalStateSpace.from_system(..., basis_fmax_hz=...)``,
+   what the variant factory uses for systems above ``BASIS_MIN_STATES`` coordinates):
+   one n x n undamped eigen-problem, the damping-coupled clusters of the kept modes
+   decomposed one by one.
+
+Printed: CPU seconds of this process for each (``time.process_time``: one BLAS thread,
+so the figure does not count what other processes take on a shared machine), the ratios
+against the baseline, and the largest FRF difference of the reduced variants over
+10-500 Hz against the exact one, relative to the channel-group scale.
+"""
+
+import argparse
+import datetime
+import os
+import platform
+import time
+
+import numpy as np
+from scipy import linalg
+
+from tirecav_core import assembly
+from tirecav_core.model import build_model
+from tirecav_core.parameters import ModelConfig
+from tirecav_core.statespace import ModalStateSpace
+from tirecav_core.variants import SILENT_RTOL
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+_QZ_CACHE = {}
+
+
+def qz_undamped_modes(Ms, Ks):
+    """Return ``w2, V, V^-1`` as the previous ``assembly._undamped_modes`` did (QZ, cached)."""
+    key = (Ms.tobytes(), Ks.tobytes())
+    if key not in _QZ_CACHE:
+        w2, V = linalg.eig(Ks, Ms)
+        _QZ_CACHE[key] = (w2, V, np.linalg.inv(V))
+    return _QZ_CACHE[key]
+
+
+def rel_error(H, H_ref):
+    """Return the largest error relative to the channel-group scale (forces, moments)."""
+    sc = np.abs(H_ref).max(axis=0)
+    group = np.zeros_like(sc)
+    group[:3] = sc[:3].max(axis=0)
+    group[3:] = sc[3:].max(axis=0)
+    return float(np.max(np.abs(H - H_ref).max(axis=0) / group))
+
+
+def main() -> None:
+    """Print the timings."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--angle', type=float, default=15.0, help='wheel angle [deg]')
+    parser.add_argument('--config', default=os.path.join(REPO, 'config',
+                                                         'tire_195_65R15.yaml'))
+    args = parser.parse_args()
+    print(f'{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, python '
+          f'{platform.python_version()} on {platform.machine()} '
+          f'({os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}), OMP_NUM_THREADS='
+          f'{os.environ.get("OMP_NUM_THREADS", "unset")}; {os.path.relpath(args.config)}')
+    cfg = ModelConfig.from_yaml(args.config).with_values({
+        'controls.secondary_cavities.enabled': True})
+    fmax = float(cfg.values['reduction.fmax_hz'])
+    loss = float(cfg.acoustic_damping.loss_factor)
+    systems = []
+    for damping in (False, True):
+        c = cfg.with_values({'controls.acoustic_damping.enabled': damping,
+                             'controls.acoustic_damping.loss_factor': loss})
+        systems.append(build_model(c, wheel_angle_rad=np.deg2rad(args.angle)).system)
+    print(f'{systems[0].n_states} coordinates at {args.angle:g} deg; reduced to {fmax:g} Hz')
+    f = np.linspace(10.0, 500.0, 491)
+    paths = [('baseline: QZ + whole first-order', None, True),
+             ('exact: eig(M^-1 K) + whole first-order', None, False),
+             ('undamped-mode basis', fmax, False)]
+    results = {}
+    original = assembly._undamped_modes
+    for name, basis, qz in paths:
+        assembly._undamped_cache.clear()
+        if qz:
+            assembly._undamped_modes = qz_undamped_modes
+        try:
+            cpu = []
+            built = []
+            for system in systems:
+                t0 = time.process_time()
+                modal = ModalStateSpace.from_system(system, basis_fmax_hz=basis).reduce(
+                    fmax, rtol=SILENT_RTOL)
+                cpu.append(time.process_time() - t0)
+                built.append(modal)
+        finally:
+            assembly._undamped_modes = original
+        results[name] = (cpu, built)
+    base = sum(results[paths[0][0]][0])
+    exact = results[paths[1][0]][1]
+    for name, _, _ in paths:
+        cpu, built = results[name]
+        err = max(rel_error(m.frf(f), e.frf(f)) for m, e in zip(built, exact))
+        print(f'{name}: {cpu[0]:.2f} + {cpu[1]:.2f} CPU s (damping off + on) = '
+              f'{sum(cpu):.2f} s, x{base / sum(cpu):.1f} against the baseline; '
+              f'{built[0].n_modes} modes; FRF against the exact path {err:.1e}')
+
+
+if __name__ == '__main__':
+    main()
