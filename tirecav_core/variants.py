@@ -63,10 +63,11 @@ BUILD_SLOTS = max(1, os.cpu_count() or 1)
 
 #: Assembled systems with more coordinates than this are decomposed in the basis of
 #: their undamped modes up to ``reduction.fmax_hz`` (``ModalStateSpace.from_system(...,
-#: basis_fmax_hz=...)``): the real tire with the tubes (1124 coordinates, the two
-#: symmetry families coupled) in about a sixth of the time of the whole 2n x 2n
-#: eigen-problem, its FRF within 2e-7 of the channel scale of the exact one over
-#: 10-500 Hz (``docs/time-domain.md``). Smaller systems (the real tire without tubes:
+#: basis_fmax_hz=...)``): the two variants of one wheel angle of the real tire with the
+#: tubes (1124 coordinates, the two symmetry families coupled) in 3.8 s of CPU against
+#: 33.7 s for the whole 2n x 2n eigen-problems (``bench/bench_variant.py``), the FRF
+#: within 2e-7 of the channel scale of the exact one over 10-500 Hz
+#: (``docs/time-domain.md`` section 4a). Smaller systems (the real tire without tubes:
 #: 561) take the exact decomposition, which costs them little.
 BASIS_MIN_STATES = 800
 
@@ -703,10 +704,16 @@ class VariantFactory:
                 with self._lock:
                     self.mirrored.append(key)
         if modal is None:
-            basis = (self.fmax_hz if model.system.n_states > self.basis_min_states
-                     else None)
-            modal = ModalStateSpace.from_system(model.system, basis_fmax_hz=basis).reduce(
-                self.fmax_hz, rtol=SILENT_RTOL)
+            modal = None
+            if model.system.n_states > self.basis_min_states:
+                try:
+                    modal = ModalStateSpace.from_system(model.system,
+                                                        basis_fmax_hz=self.fmax_hz)
+                except TirecavError:    # undamped modes not real: the exact way below
+                    modal = None
+            if modal is None:
+                modal = ModalStateSpace.from_system(model.system)
+            modal = modal.reduce(self.fmax_hz, rtol=SILENT_RTOL)
             with self._lock:
                 modal = self._modal_by_digest.setdefault(digest, modal)
         with self._lock:
