@@ -55,11 +55,11 @@ SILENT_RTOL = 1e-6
 STORE_FORMAT = 1
 
 #: Builds that run at once on one store, across processes (the builders of the four
-#: wheels of a car share a store): one per core. Builders run only on idle CPU
-#: (SCHED_IDLE), so a second one takes what the streams and the first leave of the
-#: other core; a build is a few seconds of one core, and one at a time left a core
-#: partly idle while the grid filled.
-BUILD_SLOTS = max(1, os.cpu_count() or 1)
+#: wheels of a car share a store). One: with one per core (two here) the nodes' KEEP_ALL
+#: reader stalled past the writer's blocking time and a BEST_EFFORT source lost samples
+#: while two builders ran (test_realtime.py, on a quiet machine), although the builders
+#: run SCHED_IDLE; with one, both passed.
+BUILD_SLOTS = 1
 
 #: Assembled systems with more coordinates than this are decomposed in the basis of
 #: their undamped modes up to ``reduction.fmax_hz`` (``ModalStateSpace.from_system(...,
