@@ -408,6 +408,8 @@ class PacedClient:
         self.wrench_topic = f'{ns}/spindle_wrench'
         qos = qos or stream_qos(1000)
         self.received: List[int] = []
+        #: Samples a KEEP_ALL writer refused and :meth:`stream` offered again.
+        self.refused = 0
         self.pub = ros.probe.create_publisher(PointStamped, self.road_topic, qos)
         self.sub = ros.probe.create_subscription(
             WrenchStamped, self.wrench_topic,
@@ -423,7 +425,15 @@ class PacedClient:
 
     def stream(self, rate_hz: float, stamps_ns: Sequence[int], heights: Sequence[float],
                paced: bool = True) -> None:
-        """Publish the samples at ``rate_hz`` from now (``paced=False``: at once)."""
+        """
+        Publish the samples at ``rate_hz`` from now (``paced=False``: at once).
+
+        Unpaced, a sample that a KEEP_ALL writer refuses (its reliable reader is full: the
+        node holds the source back) is offered again, as a source that takes backpressure
+        does; :attr:`refused` counts the refusals.
+        """
+        from rclpy._rclpy_pybind11 import RCLError
+
         from tirecav_ros.conversions import road_msg
         t0 = time.monotonic()
         for i, (stamp, z) in enumerate(zip(stamps_ns, heights)):
@@ -431,7 +441,16 @@ class PacedClient:
                 wait = t0 + i / rate_hz - time.monotonic()
                 if wait > 0.0005:
                     time.sleep(wait)
-            self.pub.publish(road_msg(int(stamp), float(z)))
+            msg = road_msg(int(stamp), float(z))
+            while True:
+                try:
+                    self.pub.publish(msg)
+                    break
+                except RCLError as exc:
+                    if paced or 'cannot publish data' not in str(exc):
+                        raise
+                    self.refused += 1
+                    time.sleep(0.001)
 
     def wait_answers(self, count: int, timeout: float = TIMEOUT_S) -> None:
         """Wait until ``count`` wrenches arrived, or no new one for ``timeout`` [s]."""

@@ -143,16 +143,19 @@ def test_a_best_effort_source_is_served_through_a_qos_override(ros, start_proces
     client.pub = ros.probe.create_publisher(type(cv.road_msg(0, 0.0)), '/road_height',
                                             qos_profile_sensor_data)
     client.wait_matched()
-    n = 1000
-    stamps, heights = road(n, 500.0)
+    # A lost sample is counted when a later one arrives: the tail of 100 reveals any loss
+    # among the first n (a loss within the tail itself may stay unseen).
+    n, tail = 1000, 100
+    stamps, heights = road(n + tail, 500.0)
     client.stream(500.0, stamps, heights)
-    client.wait_answers(n, timeout=5.0)
+    client.wait_answers(n + tail, timeout=5.0)
     assert len(client.received) > 0
     assert client.received == sorted(set(client.received))
     values = final_status(ros, '/spindle_loads', n)
     assert values['qos.road_height.reliability'] == 'best_effort'
+    client.wait_answers(int(values['outputs_published']), timeout=5.0)   # in flight
     assert int(values['outputs_published']) == len(client.received)
-    assert int(values['inputs_received']) + int(values['missing_samples']) == n
+    assert n <= int(values['inputs_received']) + int(values['missing_samples']) <= n + tail
 
 
 @pytest.mark.dds
