@@ -151,10 +151,16 @@ def test_a_best_effort_source_is_served_through_a_qos_override(ros, start_proces
     client.wait_answers(n + tail, timeout=5.0)
     assert len(client.received) > 0
     assert client.received == sorted(set(client.received))
-    values = final_status(ros, '/spindle_loads', n)
+    # The status that counted every answer the client got (statuses come every 0.25 s;
+    # an earlier one may predate the tail).
+
+    def settled():
+        return [v for v in statuses(ros, '/spindle_loads')
+                if int(v['outputs_published']) == len(client.received)
+                and int(v['inputs_received']) + int(v['missing_samples']) >= n]
+    ros.spin_until(lambda: bool(settled()), 30.0, 'a status counting every answer')
+    values = settled()[-1]
     assert values['qos.road_height.reliability'] == 'best_effort'
-    client.wait_answers(int(values['outputs_published']), timeout=5.0)   # in flight
-    assert int(values['outputs_published']) == len(client.received)
     assert n <= int(values['inputs_received']) + int(values['missing_samples']) <= n + tail
 
 
