@@ -37,6 +37,7 @@
       static_load: 4000.0  # Static wheel load carried by the patch (contact.mode load) [N]
       static_depth: 0.01  # Static contact depth h_bar (tread deflection at the patch centre; contact.mode depth) [m]
       enabled: true  # Tire on the road (false: free tire driven by the point force)
+      slope_input: false  # Deformed tire: take the effective road slope beta as the input road-slope (the road_slope topic; road features give F_x and M_y); builds the antisymmetric modes at rest as well, about twice the states
     excitation:
       axial_fraction: 0.5  # Axial position of the point force as a fraction of the width
       angle_deg: 0.0  # Angle of the point force from the contact-patch centre, about +y [deg]

@@ -214,6 +214,10 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        'depth)', **_POS, high=0.5),
     _p('contact.enabled', 'bool', True, '-',
        'Tire on the road (false: free tire driven by the point force)'),
+    _p('contact.slope_input', 'bool', False, '-',
+       'Deformed tire: take the effective road slope beta as the input road-slope (the '
+       'road_slope topic; road features give F_x and M_y); builds the antisymmetric modes '
+       'at rest as well, about twice the states'),
     # Point force of the free tire (seed 2.10).
     _p('excitation.axial_fraction', 'float', 0.5, '-',
        'Axial position of the point force as a fraction of the width', low=0.0, high=1.0,
@@ -619,6 +623,9 @@ class ContactParameters:
         ``static_depth``.
     static_load : float
         Static wheel load [N] (``mode`` ``load``).
+    slope_input : bool
+        The deformed tire's simulations take the effective road slope as an input
+        (``build_model(..., road_slope=True)``).
 
     """
 
@@ -626,6 +633,7 @@ class ContactParameters:
     static_depth: float = 0.01
     mode: str = 'load'
     static_load: float = 4000.0
+    slope_input: bool = False
 
     def __post_init__(self) -> None:
         _check_fields(self, 'contact.')

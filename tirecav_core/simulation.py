@@ -214,6 +214,9 @@ class Simulator:
         #: Effective rolling radius r_e [m]: a wheel speed [rad/s] times r_e is the speed.
         from tirecav_core.model import rolling_radius_of
         self.rolling_radius = rolling_radius_of(config, case)
+        #: The variants take the effective road slope as their third input
+        #: (``contact.slope_input``): :meth:`step` and :meth:`run` pass it on.
+        self.road_slope = self.factory.road_slope
         # speed-grid point [mm/s] the steps ask for, and the (combo, speed) requested
         self._speed_mm = self.factory.speed_key()
         self._speed_asked: set = set()
@@ -597,18 +600,22 @@ class Simulator:
         self._dh: Tuple[Optional[int], ...] = ()
         self._y = np.zeros(len(self._variant.modal.output_names))
 
-    def _inputs(self, road: float, hub: float) -> Tuple[NDArray, int, str]:
+    def _inputs(self, road: float, hub: float,
+                slope: float = 0.0) -> Tuple[NDArray, int, str]:
         """Return the (clipped) input vector, status and message of valid numbers."""
+        tail = (slope,) if self.road_slope else ()
         if self._h_bar is not None and self._h_bar + (road - hub) <= 0.0:
             clipped = hub - self._h_bar
             msg = (f'loss of contact: normal force W + k (road - hub) is not compressive '
                    f'(W / k + road - hub = {self._h_bar + road - hub:.6g} m <= 0); road '
                    f'clipped from {road:.6g} m to {clipped:.6g} m')
-            return np.array([clipped, hub]), LOSS_OF_CONTACT, msg
-        return np.array([road, hub]), OK, ''
+            # (without contact there is no traction for the road plane to turn)
+            return np.array([clipped, hub] + [0.0] * len(tail)), LOSS_OF_CONTACT, msg
+        return np.array((road, hub) + tail), OK, ''
 
     def step(self, t: float, road: float, hub: float = 0.0,
-             wheel_angle: float = 0.0, speed: Optional[float] = None) -> StepResult:
+             wheel_angle: float = 0.0, speed: Optional[float] = None,
+             slope: float = 0.0) -> StepResult:
         """
         Integrate one sample.
 
@@ -627,6 +634,9 @@ class Simulator:
             Forward speed V [m/s] (None: ``rolling.speed``). The variant of the nearest
             grid speed is used (:meth:`VariantFactory.speed_key`); a change of grid speed
             carries the state over as a control switch does.
+        slope : float
+            Effective forward road slope beta [rad] (:mod:`tirecav_core.enveloping`);
+            used when the variants take it (:attr:`road_slope`), else ignored.
 
         Returns
         -------
@@ -634,14 +644,15 @@ class Simulator:
 
         """
         vals = [_finite(v) for v in (t, road, hub, wheel_angle,
-                                     0.0 if speed is None else speed)]
+                                     0.0 if speed is None else speed, slope)]
         if any(v is None for v in vals):
-            names = ('stamp', 'road', 'hub', 'wheel_angle', 'speed')
+            names = ('stamp', 'road', 'hub', 'wheel_angle', 'speed', 'slope')
             bad = ', '.join(f'{n}={x!r}' for n, x, v in zip(
-                names, (t, road, hub, wheel_angle, speed), vals) if v is None)
+                names, (t, road, hub, wheel_angle, speed, slope), vals) if v is None)
             return StepResult(self._y.copy(), STATUSES[REJECTED_NONFINITE],
                               f'not a finite number: {bad}')
         t, road, hub, angle = vals[:4]
+        slope = vals[5]
         self._last_angle = angle
         self._set_speed(speed)
         dt_ns = None
@@ -651,7 +662,7 @@ class Simulator:
                 return StepResult(self._y.copy(), STATUSES[REJECTED_STAMP],
                                   f'stamp {t!r} s is not later than the last accepted '
                                   f'stamp {self._t!r} s')
-        u, code, msg = self._inputs(road, hub)
+        u, code, msg = self._inputs(road, hub, slope)
         if self._pending is not None:
             controls, self._pending = self._pending, None
             self._switch(self._lookup(controls, angle, count=True))
@@ -731,7 +742,8 @@ class Simulator:
 
     def run(self, t: NDArray, road: NDArray, hub: Optional[NDArray] = None,
             wheel_angle: Optional[NDArray] = None,
-            speed: Optional[NDArray] = None) -> BatchResult:
+            speed: Optional[NDArray] = None,
+            slope: Optional[NDArray] = None) -> BatchResult:
         """
         Integrate a record; the same numbers as :meth:`step` called sample by sample.
 
@@ -748,6 +760,8 @@ class Simulator:
         speed : array_like, shape (N,), optional
             Forward speeds [m/s] (default ``rolling.speed``); runs split where the grid
             speed changes.
+        slope : array_like, shape (N,), optional
+            Effective road slopes [rad] (default zero; used when :attr:`road_slope`).
 
         Returns
         -------
@@ -761,10 +775,12 @@ class Simulator:
         angle = (np.zeros(N) if wheel_angle is None
                  else _as_record('wheel_angle', wheel_angle, N))
         vel = None if speed is None else _as_record('speed', speed, N)
+        beta = np.zeros(N) if slope is None else _as_record('slope', slope, N)
         wrench = np.empty((N, len(self._variant.modal.output_names)))
         status = np.zeros(N, dtype=np.int8)
         events: List[Tuple[int, str, str]] = []
-        finite = np.isfinite(t) & np.isfinite(road) & np.isfinite(hub) & np.isfinite(angle)
+        finite = (np.isfinite(t) & np.isfinite(road) & np.isfinite(hub) & np.isfinite(angle)
+                  & np.isfinite(beta))
         if vel is not None:
             finite &= np.isfinite(vel)
             grid = self.factory.speed_keys(np.where(np.isfinite(vel), vel, 0.0))
@@ -773,7 +789,7 @@ class Simulator:
 
         def one(k: int) -> StepResult:
             return self.step(t[k], road[k], hub[k], angle[k],
-                             None if vel is None else vel[k])
+                             None if vel is None else vel[k], beta[k])
         n = 0
         while n < N:
             # a run needs: no pending switch, a valid previous sample, then samples that
@@ -796,7 +812,8 @@ class Simulator:
                 continue
             if vel is not None:
                 self._set_speed(float(vel[end - 1]))
-            self._run_block(t, road, hub, angle, n, end, dt_ns, wrench, status, events)
+            self._run_block(t, (road, hub, beta), angle, n, end, dt_ns, wrench, status,
+                            events)
             n = end
         return BatchResult(t=t, wrench=wrench, status=status, events=events)
 
@@ -827,18 +844,18 @@ class Simulator:
                 stop = n + int(change[0])
         return stop
 
-    def _run_block(self, t, road, hub, angle, n, end, dt_ns, wrench, status, events) -> None:
-        """Simulate the regular run ``n:end`` in one batch."""
+    def _run_block(self, t, inputs, angle, n, end, dt_ns, wrench, status, events) -> None:
+        """Simulate the regular run ``n:end`` in one batch (``inputs``: road, hub, slope)."""
         self._switch(self._lookup(self._controls, float(angle[n]), count=True))
         modal = self._variant.modal
         disc = modal.discretize(dt_ns * NS, HOLD)
-        u = np.column_stack([road[n:end], hub[n:end]])
+        u = np.column_stack([x[n:end] for x in inputs[:3 if self.road_slope else 2]])
         code = np.zeros(end - n, dtype=np.int8)
         if self._h_bar is not None:
             lost = self._h_bar + (u[:, 0] - u[:, 1]) <= 0.0
             if np.any(lost):
                 for k in np.flatnonzero(lost):
-                    uk, c, msg = self._inputs(float(u[k, 0]), float(u[k, 1]))
+                    uk, c, msg = self._inputs(*(float(x) for x in u[k]))
                     u[k] = uk
                     code[k] = c
                     events.append((n + int(k), STATUSES[c], msg))

@@ -454,6 +454,9 @@ class VariantFactory:
         #: Speed grid step [m/s] (``reduction.speed_step_kmh``) and the configured speed.
         self.speed_step = float(values['reduction.speed_step_kmh']) / 3.6
         self.configured_speed = float(config.rolling.speed)
+        #: The variants take the effective road slope (input ``road-slope``,
+        #: ``contact.slope_input``; the deformed tire only).
+        self.road_slope = bool(config.contact.slope_input) and case == 'deformed'
         self._mirror = mirror_partners(config.secondary_cavities.angles_deg, self.n_angles)
         self._own_store = None
         if store is None and builder == 'process':
@@ -779,7 +782,7 @@ class VariantFactory:
     def _model(self, combo: Tuple, angle_rad: float, speed: float = 0.0):
         from tirecav_core.model import build_model
         return build_model(self._config_of(combo, speed), case=self.case,
-                           wheel_angle_rad=angle_rad)
+                           wheel_angle_rad=angle_rad, road_slope=self.road_slope)
 
     def _family(self, combo: Tuple):
         """
@@ -796,7 +799,7 @@ class VariantFactory:
             if hit is not None:
                 self._families.move_to_end(combo)
                 return hit
-        form = SpeedForm.build(self._config_of(combo), self.case)
+        form = SpeedForm.build(self._config_of(combo), self.case, road_slope=self.road_slope)
         family = SpeedFamily(form, self.fmax_hz)
         with self._lock:
             family = self._families.setdefault(combo, family)

@@ -43,10 +43,14 @@ ROAD_TOPIC = 'road_height'
 HUB_TOPIC = 'hub_displacement'
 JOINT_TOPIC = 'joint_states'
 WRENCH_TOPIC = 'spindle_wrench'
+#: The effective road slope (``vector.x`` [rad]), paired with ``road_height`` by stamp
+#: (read with ``contact.slope_input``).
+SLOPE_TOPIC = 'road_slope'
 
 #: Message type of each topic this package reads or writes.
 TOPIC_TYPES = {ROAD_TOPIC: POINT_STAMPED, HUB_TOPIC: VECTOR3_STAMPED,
-               JOINT_TOPIC: JOINT_STATE, WRENCH_TOPIC: WRENCH_STAMPED}
+               JOINT_TOPIC: JOINT_STATE, WRENCH_TOPIC: WRENCH_STAMPED,
+               SLOPE_TOPIC: VECTOR3_STAMPED}
 INPUT_TOPICS = (ROAD_TOPIC, HUB_TOPIC, JOINT_TOPIC)
 
 
@@ -61,6 +65,8 @@ class WheelTopics(NamedTuple):
         ``spindle_wrench`` for the node.
     wheel_joint : str
         Joint name read from ``joint``.
+    slope : str
+        Absolute name of ``road_slope``.
 
     """
 
@@ -69,6 +75,7 @@ class WheelTopics(NamedTuple):
     joint: str
     wrench: str
     wheel_joint: str
+    slope: str = '/' + SLOPE_TOPIC
 
     @classmethod
     def resolve(cls, namespace: str = '/', remaps: Sequence[names.Remap] = (),
@@ -76,12 +83,13 @@ class WheelTopics(NamedTuple):
         """Return the topics a node in ``namespace`` with ``remaps`` uses."""
         ns = names.namespace(namespace)
         return cls(*(names.remap(t, ns, remaps) for t in
-                     (ROAD_TOPIC, HUB_TOPIC, JOINT_TOPIC, WRENCH_TOPIC)), wheel_joint)
+                     (ROAD_TOPIC, HUB_TOPIC, JOINT_TOPIC, WRENCH_TOPIC)), wheel_joint,
+                   names.remap(SLOPE_TOPIC, ns, remaps))
 
     def types(self) -> Dict[str, str]:
         """Return the input topics with their expected message types."""
         return {self.road: POINT_STAMPED, self.hub: VECTOR3_STAMPED,
-                self.joint: JOINT_STATE}
+                self.joint: JOINT_STATE, self.slope: VECTOR3_STAMPED}
 
 
 # ---------------------------------------------------------------------- input bags
@@ -91,14 +99,15 @@ def write_input_bag(path: str, stamp_ns: NDArray, road: NDArray, *,
                     hub: Optional[NDArray] = None, wheel_angle: Optional[NDArray] = None,
                     write_hub: bool = True, wheel_joint: str = 'wheel_joint',
                     frame_id: str = '', namespace: str = '/',
-                    wheel_rate: Optional[NDArray] = None) -> Dict[str, int]:
+                    wheel_rate: Optional[NDArray] = None,
+                    slope: Optional[NDArray] = None) -> Dict[str, int]:
     """
     Write an input bag for the node or ``tirecav replay``.
 
     For every sample ``i`` the bag holds, at log time = header stamp = ``stamp_ns[i]``,
     in this order: ``hub_displacement`` (if written), ``joint_states`` (if a wheel angle
-    is given), ``road_height``. So the hub and angle of a sample are known when its road
-    message arrives.
+    is given), ``road_slope`` (if given), ``road_height``. So the hub, angle and slope of
+    a sample are known when its road message arrives.
 
     Parameters
     ----------
@@ -124,6 +133,9 @@ def write_input_bag(path: str, stamp_ns: NDArray, road: NDArray, *,
     wheel_rate : array_like, shape (N,), optional
         Wheel-joint velocity [rad/s] in the ``joint_states`` messages (needs
         ``wheel_angle``): times the rolling radius, the speed the node and the replay use.
+    slope : array_like, shape (N,), optional
+        Effective road slope beta [rad] (:mod:`tirecav_core.enveloping`), written as
+        ``road_slope`` (``vector.x``) with the road's stamps.
 
     Returns
     -------
@@ -153,6 +165,8 @@ def write_input_bag(path: str, stamp_ns: NDArray, road: NDArray, *,
             raise InputError('write_input_bag: wheel_rate needs wheel_angle (one JointState '
                              'carries both)')
         arrays['rate'] = np.asarray(wheel_rate, dtype=float)
+    if slope is not None:
+        arrays['slope'] = np.asarray(slope, dtype=float)
     for name, a in arrays.items():
         if a.shape != (n,):
             raise InputError(f'write_input_bag: {name} has shape {a.shape}, expected ({n},)')
@@ -169,6 +183,11 @@ def write_input_bag(path: str, stamp_ns: NDArray, road: NDArray, *,
         topics.append((topic.joint, JOINT_STATE))
         parts.append(encode_joint_state(stamps, arrays['angle'], wheel_joint, frame_id,
                                         arrays.get('rate')))
+    if 'slope' in arrays:
+        xyz = np.zeros((n, 3))
+        xyz[:, 0] = arrays['slope']
+        topics.append((topic.slope, VECTOR3_STAMPED))
+        parts.append(encode_point_stamped(stamps, xyz, frame_id))
     xyz = np.zeros((n, 3))
     xyz[:, 2] = z
     topics.append((topic.road, POINT_STAMPED))
@@ -257,6 +276,11 @@ class BagInputs:
         Messages decoded through rosbags' per-message path.
     topics : WheelTopics
         The topics read.
+    slope : ndarray, optional
+        The ``road_slope`` value of each road message's stamp [rad]; where none has it,
+        the last one paired before (0 before any), counted ``slope_missing`` (None: the
+        bag has no slope messages). Non-finite slopes count as missing too
+        (``slope_nonfinite``); slopes whose stamp no road message has, ``slope_unmatched``.
 
     """
 
@@ -270,6 +294,7 @@ class BagInputs:
     fallback: int
     topics: WheelTopics
     wheel_rate: Optional[NDArray] = None
+    slope: Optional[NDArray] = None
 
     def time_s(self) -> NDArray:
         """Return the road times [s] relative to the first road stamp, as the node does."""
@@ -354,6 +379,7 @@ def read_wheel_inputs(path: str, wheels: Sequence[WheelTopics]) -> List[BagInput
         keys.setdefault((w.hub, '', ''), 'value')
         keys.setdefault((w.joint, w.wheel_joint, 'position'), 'value')
         keys.setdefault((w.joint, w.wheel_joint, 'velocity'), 'value')
+        keys.setdefault((w.slope, '', 'x'), 'stamped')
     series: Dict[Tuple[str, str], List[Tuple[NDArray, ...]]] = {k: [] for k in keys}
     fallback = 0
     wanted = sorted({k[0] for k in keys})
@@ -361,7 +387,8 @@ def read_wheel_inputs(path: str, wheels: Sequence[WheelTopics]) -> List[BagInput
         required, optional = {}, {}
         for w in wheels:
             required[w.road] = POINT_STAMPED
-            optional.update({w.hub: VECTOR3_STAMPED, w.joint: JOINT_STATE})
+            optional.update({w.hub: VECTOR3_STAMPED, w.joint: JOINT_STATE,
+                             w.slope: VECTOR3_STAMPED})
         bag.check_topics(required, optional)
         for block in bag.blocks(wanted):
             for topic, raw in block.items():
@@ -370,18 +397,18 @@ def read_wheel_inputs(path: str, wheels: Sequence[WheelTopics]) -> List[BagInput
                                                          key[2] or 'position')
                     if key[2] != 'velocity':    # the same records: counted once
                         fallback += slow
-                    if keys[key] == 'road':
+                    if keys[key] in ('road', 'stamped'):
                         series[key].append((stamps, values, raw.order, raw.log_ns))
                     else:           # only the value and the bag order are needed
                         series[key].append((values, raw.order))
     merged = {}
     none = np.zeros(0, dtype=np.int64)
     for key, parts in series.items():
-        width = 4 if keys[key] == 'road' else 2
+        width = 4 if keys[key] in ('road', 'stamped') else 2
         cols = [np.concatenate([p[i] for p in parts]) if parts else none
                 for i in range(width)]
         parts.clear()
-        if keys[key] == 'road':
+        if keys[key] in ('road', 'stamped'):
             merged[key] = TopicSeries(cols[0], cols[1].astype(float), cols[2], cols[3])
         else:           # hub and joint: stamps and log times are not kept
             merged[key] = TopicSeries(none, cols[0].astype(float), cols[1], none)
@@ -404,13 +431,46 @@ def _align(path: str, w: WheelTopics, merged: dict, fallback: int) -> BagInputs:
     counts['joint_nonfinite'] = int((~joint_ok & ~joint_missing).sum())
     rate_ok = np.isfinite(rate.value)
     counts['joint_velocity_nonfinite'] = int((~rate_ok & ~np.isnan(rate.value)).sum())
+    slope = merged[(w.slope, '', 'x')]
+    counts[SLOPE_TOPIC] = slope.count
+    paired = None
+    if slope.count:
+        paired, extra = _pair_by_stamp(road.stamp_ns, slope.stamp_ns, slope.value)
+        counts.update(extra)
     return BagInputs(
         stamp_ns=road.stamp_ns, log_ns=road.log_ns, road=road.value,
         hub=_latest(hub.order[hub_ok], hub.value[hub_ok], road.order),
         wheel_angle=_latest(joint.order[joint_ok], joint.value[joint_ok], road.order),
         wheel_rate=_latest(rate.order[rate_ok], rate.value[rate_ok], road.order,
                            before=np.nan),
-        order=road.order, counts=counts, fallback=fallback, topics=w)
+        order=road.order, counts=counts, fallback=fallback, topics=w, slope=paired)
+
+
+def _pair_by_stamp(stamps: NDArray, slope_ns: NDArray,
+                   slope: NDArray) -> Tuple[NDArray, Dict[str, int]]:
+    """
+    Return each stamp's slope (exact stamp match) and the pairing counts.
+
+    As the node pairs them (:mod:`tirecav_ros.slope_pairing`): a road sample without a
+    finite slope of its own stamp takes the last one paired before it (0 before any).
+    Of several slope messages with one stamp the last in bag order counts.
+    """
+    order = np.argsort(slope_ns, kind='stable')
+    keys, vals = slope_ns[order], slope[order]
+    last = np.r_[keys[1:] != keys[:-1], True] if keys.size else np.zeros(0, bool)
+    keys, vals = keys[last], vals[last]
+    k = np.clip(np.searchsorted(keys, stamps), 0, max(keys.size - 1, 0))
+    hit = keys[k] == stamps if keys.size else np.zeros(stamps.size, bool)
+    finite = hit & np.isfinite(vals[k])
+    out = np.where(finite, vals[k], np.nan)
+    idx = np.where(finite, np.arange(out.size), -1)
+    np.maximum.accumulate(idx, out=idx)
+    out = np.where(idx >= 0, out[np.maximum(idx, 0)], 0.0)
+    matched = np.zeros(keys.size, bool)
+    matched[k[hit]] = True
+    return out, {'slope_missing': int((~finite).sum()),
+                 'slope_nonfinite': int((~np.isfinite(slope)).sum()),
+                 'slope_unmatched': int(slope_ns.size - matched.sum())}
 
 
 def _latest(order: NDArray, value: NDArray, at: NDArray, before: float = 0.0) -> NDArray:

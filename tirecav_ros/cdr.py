@@ -158,22 +158,45 @@ def road_from_cdr(data: bytes) -> Tuple[int, int, float]:
         than :data:`CDR_ENCAPSULATIONS`.
 
     """
+    return stamped_component_from_cdr(data, 2, 'road_height', 'PointStamped')
+
+
+def slope_from_cdr(data: bytes) -> Tuple[int, int, float]:
+    """
+    Return ``(sec, nanosec, x)`` of a serialized ``geometry_msgs/Vector3Stamped``.
+
+    The ``road_slope`` stream: ``vector.x`` is the effective forward slope [rad]. The
+    layout is that of a PointStamped (a header and three doubles), read as
+    :func:`road_from_cdr` reads it; raises :class:`InputError` as that does.
+    """
+    return stamped_component_from_cdr(data, 0, 'road_slope', 'Vector3Stamped')
+
+
+def stamped_component_from_cdr(data: bytes, index: int, topic: str,
+                               type_name: str) -> Tuple[int, int, float]:
+    """
+    Return the stamp and component ``index`` (0, 1, 2: x, y, z) of a stamped 3-vector.
+
+    ``geometry_msgs/PointStamped`` and ``Vector3Stamped`` share one layout: a
+    ``std_msgs/Header`` and three float64. ``topic`` and ``type_name`` name the stream in
+    the errors.
+    """
     n = len(data)
     if n < _POINT_STAMPED_MIN:
-        raise InputError(f'road_height: {n} bytes, shorter than any serialized '
-                         f'PointStamped ({_POINT_STAMPED_MIN})')
+        raise InputError(f'{topic}: {n} bytes, shorter than any serialized '
+                         f'{type_name} ({_POINT_STAMPED_MIN})')
     kind = CDR_ENCAPSULATIONS.get(data[0] << 8 | data[1])
     if kind is None:
-        raise InputError(f'road_height: CDR encapsulation 0x{data[0]:02x}{data[1]:02x} '
+        raise InputError(f'{topic}: CDR encapsulation 0x{data[0]:02x}{data[1]:02x} '
                          'not supported (expected 0x0000, 0x0001, 0x0006 or 0x0007)')
     order, alignment = kind
     sec, nanosec, length = _CDR_HEADER_FIELDS[order].unpack_from(data, _CDR_BODY)
     end = 12 + length                           # body offset after frame_id
-    z_at = _CDR_BODY + end + (-end) % alignment + 16
-    if z_at + 8 > n:
-        raise InputError(f'road_height: {n} bytes, too short for a PointStamped with a '
-                         f'frame_id of {length} bytes ({z_at + 8} needed)')
-    return sec, nanosec, _CDR_FLOAT64[order].unpack_from(data, z_at)[0]
+    at = _CDR_BODY + end + (-end) % alignment + 8 * index
+    if at + 8 > n:
+        raise InputError(f'{topic}: {n} bytes, too short for a {type_name} with a '
+                         f'frame_id of {length} bytes ({at + 8} needed)')
+    return sec, nanosec, _CDR_FLOAT64[order].unpack_from(data, at)[0]
 
 
 def road_cdr(sec: int, nanosec: int, height: float, frame_id: str = '',
@@ -377,6 +400,9 @@ def encode_joint_state(stamp_ns: NDArray, position: NDArray, name: str = 'wheel_
 
 # ------------------------------------------------------------------ bulk decoding
 
+#: Component of a stamped 3-vector read by ``field`` (default ``z``).
+_COMPONENT = {'x': 0, 'y': 1, 'z': 2}
+
 
 @dataclass(frozen=True)
 class _Layout:
@@ -468,10 +494,9 @@ def _decode_one(store, msgtype: str, rec: bytes, joint: str,
     """Decode one record with rosbags: ``(stamp [ns], values)``; NaN if absent."""
     msg = _deserialize(store, msgtype, rec)
     stamp = int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
-    if msgtype == POINT_STAMPED:
-        return stamp, np.array([msg.point.z])
-    if msgtype == VECTOR3_STAMPED:
-        return stamp, np.array([msg.vector.z])
+    if msgtype in (POINT_STAMPED, VECTOR3_STAMPED):
+        xyz = msg.point if msgtype == POINT_STAMPED else msg.vector
+        return stamp, np.array([getattr(xyz, field if field in _COMPONENT else 'z')])
     if msgtype == WRENCH_STAMPED:
         f, m = msg.wrench.force, msg.wrench.torque
         return stamp, np.array([f.x, f.y, f.z, m.x, m.y, m.z])
@@ -500,7 +525,9 @@ def decode_records(msgtype: str, rows: NDArray, joint: str = 'wheel_joint',
     store : rosbags Typestore, optional
         Used for rows that do not share the first row's layout.
     field : str
-        ``position`` (default) or ``velocity``: which JointState value of ``joint``.
+        ``position`` (default) or ``velocity``: which JointState value of ``joint``;
+        ``x`` or ``y`` read that component of a PointStamped or Vector3Stamped instead
+        of ``z`` (the ``road_slope`` stream: ``vector.x``).
 
     Returns
     -------
@@ -535,7 +562,8 @@ def decode_records(msgtype: str, rows: NDArray, joint: str = 'wheel_joint',
             stamps[ok] = sec * NS_PER_S + nsec
             if lay.value >= 0:
                 picked = good[:, lay.value:lay.value + 8 * lay.count].copy().view('<f8')
-                pick = 2 if width == 1 and msgtype != JOINT_STATE else 0
+                pick = (_COMPONENT.get(field, 2) if width == 1 and msgtype != JOINT_STATE
+                        else 0)
                 values[ok] = picked[:, pick:pick + 1] if width == 1 else picked
             slow = ~ok
     if slow.any():

@@ -26,7 +26,8 @@ from sensor_msgs.msg import JointState
 
 from tirecav_core.errors import InputError
 from tirecav_ros.cdr import (CDR_ENCAPSULATIONS, CDR_LE_HEADER, NS_PER_S,  # noqa: F401
-                             road_cdr, road_from_cdr, seconds_to_ns, WrenchSerializer)
+                             road_cdr, road_from_cdr, seconds_to_ns, slope_from_cdr,
+                             WrenchSerializer)
 
 _SEC_MIN = -(2 ** 31)
 _SEC_MAX = 2 ** 31 - 1

@@ -53,6 +53,9 @@ class Snapshot:
     speed_source: str = 'rolling.speed'
     speed_substitutions: int = 0
     speed_substitution_max: float = 0.0
+    #: The road-slope pairing's counters (:meth:`SlopePairing.counts`; empty without
+    #: ``contact.slope_input``).
+    slope: Dict[str, Any] = field(default_factory=dict)
 
 
 class DiagnosticsWindow:
@@ -65,6 +68,7 @@ class DiagnosticsWindow:
         self._substitutions = 0
         self._speed_substitutions = 0
         self._publish_failures = 0
+        self._slope: Dict[str, Any] = {}
 
     def status(self, snap: Snapshot, name: str, hardware_id: str) -> DiagnosticStatus:
         """
@@ -97,6 +101,16 @@ class DiagnosticsWindow:
                            f'at a neighbouring grid speed ({snap.speed:.2f} m/s for '
                            f'{snap.speed_requested:.2f} m/s while it is built, up to '
                            f'{snap.speed_substitution_max * 3.6:.1f} km/h off)')
+        for key, what in (('slope_missing', 'road samples stepped without their slope'),
+                          ('slope_unmatched', 'road_slope samples that matched no '
+                                              'road_height stamp'),
+                          ('slope_rejected_malformed', 'road_slope messages malformed')):
+            more = snap.slope.get(key, 0) - self._slope.get(key, 0)
+            if more:
+                last = snap.slope.get('last_slope_missing', '')
+                trouble.append(f'{more} {what}' + (f' (last {last})' if key == 'slope_missing'
+                                                   else ''))
+        self._slope = dict(snap.slope)
         self._speed_substitutions = snap.speed_substitutions
         self._counts = dict(counts)
         self._missing = snap.missing
@@ -135,6 +149,7 @@ class DiagnosticsWindow:
             ('step_us_max', timing['max_us']),
         ]
         items += list(snap.side_counts.items())
+        items += list(snap.slope.items())
         items += [(f'active.{k}', v) for k, v in snap.controls.items()]
         items.append(('controls_pending', snap.controls_pending))
         items.append(('variants_building', snap.variants_pending > 0))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from contextlib import ExitStack
 import threading
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
@@ -69,13 +69,28 @@ class RoadLoop:
         Called with each message, in the order taken, on the loop's thread.
     name : str
         Thread name.
+    companion : rclpy.subscription.Subscription, optional
+        A second subscription taken on the same thread (also with a
+        :class:`RoadLoopGroup`): after each wake-up its messages are taken first, each
+        passed to ``companion_callback``, then those of ``subscription``. For a stream
+        paired with the first by stamp (:mod:`tirecav_ros.slope_pairing`).
+    companion_callback : callable, optional
+        Called with each message of ``companion``.
+    after : callable, optional
+        Called after the messages of each wake-up (or a timeout); returns the longest
+        time [ns] to wait for the next (None: :data:`ROAD_WAIT_NS`).
 
     """
 
     def __init__(self, node: Node, subscription: Subscription, callback: Any,
-                 name: str) -> None:
+                 name: str, companion: Optional[Subscription] = None,
+                 companion_callback: Any = None,
+                 after: Optional[Callable[[], Optional[int]]] = None) -> None:
         self._sub = subscription
         self._callback = callback
+        self._companion = companion
+        self._companion_callback = companion_callback
+        self._after = after
         self._context = node.context
         self._logger = node.get_logger()
         self._stop = False
@@ -103,35 +118,57 @@ class RoadLoop:
             pass
 
     def _run(self) -> None:
-        sub, callback = self._sub, self._callback
-        events = list(sub.event_handlers)
+        sub, after = self._sub, self._after
+        pairs = [(sub, self._callback)]
+        if self._companion is not None:
+            pairs.insert(0, (self._companion, self._companion_callback))
+        subs = [s for s, _ in pairs]
+        events = [e for s in subs for e in s.event_handlers]
+        timeout = ROAD_WAIT_NS
         try:
             with ExitStack() as held:
-                for entity in (sub.handle, self._wake.handle, self._context.handle, *events):
+                for entity in (*(s.handle for s in subs), self._wake.handle,
+                               self._context.handle, *events):
                     held.enter_context(entity)
-                wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, len(events), self._context.handle)
+                wait_set = _rclpy.WaitSet(len(subs), 1, 0, 0, 0, len(events),
+                                          self._context.handle)
                 while not self._stop:
                     wait_set.clear_entities()
-                    wait_set.add_subscription(sub.handle)
+                    for s in subs:
+                        wait_set.add_subscription(s.handle)
                     wait_set.add_guard_condition(self._wake.handle)
                     for event in events:
                         event.add_to_wait_set(wait_set)
-                    wait_set.wait(ROAD_WAIT_NS)
+                    wait_set.wait(timeout)
                     for event in events:
                         if event.is_ready(wait_set):
                             self._handle_event(event)
-                    while not self._stop:
-                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                        if taken is None:
-                            break
+                    for s, callback in pairs:
+                        self._take_all(s, callback)
+                    timeout = ROAD_WAIT_NS
+                    if after is not None:
                         try:
-                            callback(taken[0])
+                            wanted = after()
                         except Exception as exc:
-                            self._logger.error(f'{sub.topic_name}: message not handled: '
-                                               f'{exc!r}', throttle_duration_sec=1.0)
+                            wanted = None
+                            self._logger.error(f'{sub.topic_name}: {exc!r}',
+                                               throttle_duration_sec=1.0)
+                        if wanted is not None:
+                            timeout = min(ROAD_WAIT_NS, max(int(wanted), 0))
         except Exception as exc:
             if not self._stop and self._context.ok():
                 self._logger.error(f'{sub.topic_name}: stopped taking messages: {exc!r}')
+
+    def _take_all(self, sub: Subscription, callback: Any) -> None:
+        while not self._stop:
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            try:
+                callback(taken[0])
+            except Exception as exc:
+                self._logger.error(f'{sub.topic_name}: message not handled: {exc!r}',
+                                   throttle_duration_sec=1.0)
 
     def _handle_event(self, event: Any) -> None:
         try:

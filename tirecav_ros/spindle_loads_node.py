@@ -73,6 +73,7 @@ from tirecav_ros.node_parameters import (descriptor_for, kind_text, parameter_ta
 from tirecav_ros.qos import (DIAGNOSTICS_QOS, OVERRIDES, PRELOAD_QOS, STREAM_QOS,  # noqa
                              stream_qos)
 from tirecav_ros.road_loop import ROAD_WAIT_NS, RoadLoop, RoadLoopGroup  # noqa: F401
+from tirecav_ros.slope_pairing import SlopePairing
 
 #: Statuses whose sample is not integrated and yields no wrench.
 REJECTED = tuple(s.value for s in REJECTED_STATUSES)
@@ -183,6 +184,15 @@ class SpindleLoadsNode(Node):
                                  qos_overriding_options=OVERRIDES())
         self._publish_preload()
         self.create_timer(values['diagnostics_period_s'], self.publish_diagnostics)
+        # The slope stream (contact.slope_input) before the road stream: a road sample is
+        # stepped with the slope of its own stamp, both taken on the road loop's thread.
+        self._pairing: Optional[SlopePairing] = None
+        self._slope_sub = None
+        if self._sim.road_slope:
+            self._pairing = SlopePairing()
+            self._slope_sub = self.create_subscription(
+                Vector3Stamped, 'road_slope', self._on_slope_cdr, qos,
+                callback_group=RoadLoopGroup(), raw=True, qos_overriding_options=OVERRIDES())
         # Last, once everything it needs is ready: the subscription is matched from here
         # on, and the loop takes from it at once. Raw: the road loop gets CDR bytes.
         self._road_sub = self.create_subscription(
@@ -193,7 +203,10 @@ class SpindleLoadsNode(Node):
             self._road_sub.qos_profile.reliability.name.lower()
         self._qos_text['spindle_wrench.reliability'] = \
             self._wrench_pub.qos_profile.reliability.name.lower()
-        self._road_loop = RoadLoop(self, self._road_sub, self._on_road_cdr, 'tirecav-road')
+        self._road_loop = RoadLoop(
+            self, self._road_sub, self._on_road_cdr, 'tirecav-road',
+            companion=self._slope_sub, companion_callback=self._on_slope_cdr,
+            after=self._release_paired if self._pairing is not None else None)
         self._road_loop.start()
         self.get_logger().info(
             f'model ready in {self.build_time_s:.2f} s; controls '
@@ -217,8 +230,9 @@ class SpindleLoadsNode(Node):
                 raise ParameterError(name, 'no such QoS override: the node offers '
                                      'qos_overrides.<topic>.<publisher|subscription>.'
                                      '<depth|durability|history|reliability> for '
-                                     'road_height, hub_displacement, joint_states and '
-                                     'spindle_wrench (fully qualified topic names)')
+                                     'road_height, road_slope (contact.slope_input), '
+                                     'hub_displacement, joint_states and spindle_wrench '
+                                     '(fully qualified topic names)')
 
     def _declare_registry(self) -> Dict[str, Any]:
         """Declare every registry parameter; return the validated values."""
@@ -359,9 +373,47 @@ class SpindleLoadsNode(Node):
             self.get_logger().warning(f'road_height message rejected ({MALFORMED}): {exc}',
                                       throttle_duration_sec=_LOG_THROTTLE_S)
             return
-        self._on_road(sec, nanosec, height)
+        if self._pairing is None:
+            self._on_road(sec, nanosec, height)
+            return
+        with self._lock:
+            self._pairing.add_road(sec * conversions.NS_PER_S + nanosec,
+                                   (sec, nanosec, height), time.monotonic_ns())
 
-    def _on_road(self, sec: int, nanosec: int, height: float) -> None:
+    def _on_slope_cdr(self, data: bytes) -> None:
+        """Handle one serialized ``road_slope`` message (the road loop's thread)."""
+        try:
+            sec, nanosec, slope = conversions.slope_from_cdr(data)
+        except InputError as exc:
+            with self._lock:
+                self._pairing.rejected_malformed += 1
+            self.get_logger().warning(f'road_slope message rejected ({MALFORMED}): {exc}',
+                                      throttle_duration_sec=_LOG_THROTTLE_S)
+            return
+        with self._lock:
+            self._pairing.add_slope(sec * conversions.NS_PER_S + nanosec, slope)
+        if not math.isfinite(slope):
+            self.get_logger().warning(f'road_slope {slope!r} at {sec}.{nanosec:09d} s not '
+                                      'finite: its road sample takes the held slope',
+                                      throttle_duration_sec=_LOG_THROTTLE_S)
+
+    def _release_paired(self) -> Optional[int]:
+        """Step the road samples whose slope came (or will not); return the wait [ns]."""
+        pairing = self._pairing
+        with self._lock:
+            missing = pairing.missing
+            ready = pairing.release(time.monotonic_ns())
+        for (sec, nanosec, height), slope in ready:
+            self._on_road(sec, nanosec, height, slope)
+        if pairing.missing != missing:
+            self.get_logger().warning(
+                f'road_slope: {pairing.missing - missing} road samples stepped without '
+                f'their slope (last at {pairing.last_missing})',
+                throttle_duration_sec=_LOG_THROTTLE_S)
+        with self._lock:
+            return pairing.wait_ns_left(time.monotonic_ns())
+
+    def _on_road(self, sec: int, nanosec: int, height: float, slope: float = 0.0) -> None:
         """Step the simulator with one road sample; publish its wrench unless rejected."""
         stamp_ns = sec * conversions.NS_PER_S + nanosec
         if self._t0_ns is None:
@@ -376,7 +428,7 @@ class SpindleLoadsNode(Node):
             started = time.perf_counter_ns()
             try:
                 result = self._sim.step(t, height, hub=self._hub, wheel_angle=self._angle,
-                                        speed=self._speed)
+                                        speed=self._speed, slope=slope)
             except Exception as exc:        # a model failure must not stop the stream
                 self.stats.record_rejected(f'{type(exc).__name__}: {exc}',
                                            Status.REJECTED_MODEL)
@@ -497,7 +549,8 @@ class SpindleLoadsNode(Node):
                 speed_substitutions=sim.speed_substitutions,
                 speed_substitution_max=sim.speed_substitution_max,
                 preload=self._preload.tolist(), build_time_s=self.build_time_s,
-                qos=dict(self._qos_text))
+                qos=dict(self._qos_text),
+                slope=self._pairing.counts() if self._pairing is not None else {})
         return snap
 
     def diagnostic_status(self):

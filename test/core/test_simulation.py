@@ -450,3 +450,85 @@ def test_is_ready_names_the_built_variants(config):
     assert lean.is_ready({'controls.acoustic_damping.enabled': True})
     tubes = {'controls.secondary_cavities.enabled': True}
     assert not lean.is_ready(tubes, wheel_angle=0.0)
+
+
+#: A coarse real tire (sidewalls, load-set patch) for the slope input's tests: every
+#: variant is the default code path with fewer modes.
+TINY = {'model.max_axial_order': 3, 'model.max_circ_order': 6,
+        'model.structure_fmax_hz': 600.0, 'model.cavity_fmax_hz': 600.0,
+        'model.cavity_max_circ_order': 4, 'model.contact_points': 8,
+        'model.residual_axial_order': 200, 'reduction.fmax_hz': 500.0}
+
+
+@pytest.fixture(scope='module')
+def sloped_sim():
+    """Return a replay-style Simulator of the coarse real tire taking the road slope."""
+    from tirecav_core.parameters import ModelConfig
+    cfg = ModelConfig.default().with_values({**TINY, 'contact.slope_input': True})
+    return Simulator(cfg, background=False, switchable=False)
+
+
+def test_road_slope_input_settles_to_the_frequency_response(sloped_sim):
+    """
+    A sampled slope sine settles to |H_fx,slope| and |H_my,slope| of the continuous model.
+
+    ``contact.slope_input`` gives the variants the third input ``road-slope``. The slope
+    is a 10 kHz sine at the largest F_x peak below 100 Hz (the fore-aft / wind-up modes)
+    and at the largest one in 150-300 Hz (the fore-aft cavity mode); the run starts at
+    rest and lasts 8 time constants of the slowest mode that carries F_x there (the
+    transient below e^-8), then the amplitude is fitted over 40 periods. Tolerance 0.5 %,
+    as for the road input (``test_real_model_steady_state_sine``: the hold's droop
+    1 - sinc^2(f / fs) < 0.3 %). A constant slope settles to the modal system's static
+    gain (the patch traction turned, ``test_model.test_road_slope_static_limit``) to
+    1e-9 of it, and ``run`` equals ``step`` sample by sample.
+    """
+    sim = sloped_sim
+    modal = sim.variant.modal
+    assert sim.road_slope and modal.input_names == ('road', 'hub', 'road-slope')
+    disc = modal.discretize(1.0 / FS, 'foh')
+    for lo, hi in ((10.0, 100.0), (150.0, 300.0)):
+        f = np.linspace(lo, hi, 901)
+        H = modal.frf(f)[:, :, 2]
+        f0 = float(f[np.argmax(np.abs(H[:, 0]))])
+        share = np.abs(disc.cw[0] * modal.b[:, 2]) / np.abs(2j * np.pi * f0 - modal.lam)
+        tau = 1.0 / np.min(-modal.lam.real[share > 1e-3 * share.max()])
+        n_settle, n_fit = int(8 * tau * FS), int(round(40 * FS / f0))
+        t = np.arange(n_settle + n_fit) / FS
+        beta = 1e-3 * np.sin(2 * np.pi * f0 * t)
+        sim.reset()
+        y = sim.run(t, np.zeros(t.size), slope=beta).wrench[n_settle:]
+        tt = t[n_settle:]
+        basis = np.column_stack([np.cos(2 * np.pi * f0 * tt), np.sin(2 * np.pi * f0 * tt),
+                                 np.ones_like(tt)])
+        expected = np.abs(modal.frf([f0])[0, :, 2]) * 1e-3
+        for k in (0, 4):            # F_x, M_y
+            coef = np.linalg.lstsq(basis, y[:, k], rcond=None)[0]
+            assert np.hypot(coef[0], coef[1]) / expected[k] == pytest.approx(1.0, abs=5e-3)
+    sim.reset()
+    n = 200
+    t = np.arange(n) / FS
+    beta = np.full(n, 2e-3)
+    out = sim.run(t, np.zeros(n), slope=beta).wrench
+    static = modal.dc_gain()[:, 2] * 2e-3
+    np.testing.assert_allclose(out[0], static, rtol=0, atol=1e-9 * np.abs(static).max())
+    sim.reset()
+    rng = np.random.default_rng(3)
+    beta = np.convolve(rng.normal(size=n), np.ones(10) / 10, mode='same') * 1e-3
+    road = 1e-4 * np.sin(2 * np.pi * 40 * t)
+    batch = sim.run(t, road, slope=beta).wrench
+    sim.reset()
+    each = np.array([sim.step(t[k], road[k], slope=beta[k]).wrench for k in range(n)])
+    np.testing.assert_allclose(batch, each, rtol=0, atol=1e-10 * np.abs(each).max())
+
+
+def test_road_slope_is_ignored_without_the_input_and_checked_with_it(sloped_sim, fresh):
+    """Without ``contact.slope_input`` a slope changes nothing; with it, NaN is rejected."""
+    t, road = road_record(400)
+    beta = np.full(t.size, 0.05)
+    a = fresh.run(t, road).wrench
+    fresh.reset()
+    np.testing.assert_array_equal(fresh.run(t, road, slope=beta).wrench, a)
+    sloped_sim.reset()
+    sloped_sim.step(0.0, 0.0)
+    result = sloped_sim.step(1e-4, 0.0, slope=float('nan'))
+    assert result.status == 'rejected_nonfinite' and 'slope=nan' in result.message

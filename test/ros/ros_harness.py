@@ -229,7 +229,8 @@ class Wheel:
 
     def stream(self, stamps_ns: Sequence[int], heights: Sequence[float],
                window: int = 400, timeout: float = TIMEOUT_S,
-               pauses: Optional[Dict[int, Callable[[], None]]] = None) -> List:
+               pauses: Optional[Dict[int, Callable[[], None]]] = None,
+               pre_send: Optional[Callable[[int], None]] = None) -> List:
         """
         Send road samples that are all accepted; return the wrenches they produced.
 
@@ -249,6 +250,9 @@ class Wheel:
         pauses : dict of int to callable, optional
             ``pauses[i]()`` is called before sample ``i`` is sent, once every earlier
             sample has been answered (e.g. a parameter change at a known sample).
+        pre_send : callable, optional
+            ``pre_send(i)`` is called just before sample ``i`` is published (e.g. the
+            ``road_slope`` message of the same stamp).
 
         """
         from tirecav_ros.conversions import road_msg
@@ -264,6 +268,8 @@ class Wheel:
             if i - answered() >= window:
                 self._wait_answers(base, i - window // 2, timeout,
                                    f'outputs of {self.road_topic} (sample {i})')
+            if pre_send is not None:
+                pre_send(i)
             self.road_pub.publish(road_msg(int(stamp), float(z)))
         n = len(stamps_ns)
         self._wait_answers(base, n, timeout, f'all {n} outputs of {self.road_topic}')

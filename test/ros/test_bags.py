@@ -209,15 +209,15 @@ def test_road_bag_read_back_by_anyreader_and_rclpy(tmp_path, store):
     # Independent: the profile the command should have written (same core calls: the
     # default tandem cams of the default tire over the Fourier-interpolated road).
     a, h = 0.318, 0.01
-    prof, _ = envelope_profile(iso8608_profile('D', 15.0, 0.5, 2000.0, seed=3),
-                               'cams', CamParameters.for_tire(a, contact_length(a, h)),
-                               band_limited=True)
+    prof, eff = envelope_profile(iso8608_profile('D', 15.0, 0.5, 2000.0, seed=3),
+                                 'cams', CamParameters.for_tire(a, contact_length(a, h)),
+                                 band_limited=True)
     # rolling without slip at a - h_bar / 3, h_bar the depth the load-set contact found
     r_e = rolling_radius(a, static_state(ModelConfig.default())['static_depth_m'])
     angle = wheel_angle(prof.distance, r_e)
     stamps = 2_500_000_000 + np.arange(1000) * 500_000      # 0.5 ms steps, exact in ns
     types = {'road_height': PointStamped, 'hub_displacement': Vector3Stamped,
-             'joint_states': JointState}
+             'joint_states': JointState, 'road_slope': Vector3Stamped}
     seen = {t: [] for t in types}
     with AnyReader([out], default_typestore=store) as reader:
         conns = {c.topic: c for c in reader.connections}
@@ -225,7 +225,8 @@ def test_road_bag_read_back_by_anyreader_and_rclpy(tmp_path, store):
         assert {t: (c.msgtype, c.msgcount) for t, c in conns.items()} == {
             '/road_height': (bags.POINT_STAMPED, 1000),
             '/hub_displacement': (bags.VECTOR3_STAMPED, 1000),
-            '/joint_states': (bags.JOINT_STATE, 1000)}
+            '/joint_states': (bags.JOINT_STATE, 1000),
+            '/road_slope': (bags.VECTOR3_STAMPED, 1000)}
         for conn, log_ns, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
@@ -238,6 +239,9 @@ def test_road_bag_read_back_by_anyreader_and_rclpy(tmp_path, store):
                 seen[topic].append((stamp, msg.point.z))
             elif topic == 'hub_displacement':
                 seen[topic].append((stamp, ros.vector.z))
+            elif topic == 'road_slope':
+                assert ros.vector.x == msg.vector.x
+                seen[topic].append((stamp, ros.vector.x))
             else:
                 assert list(ros.name) == ['wheel_joint'] == list(msg.name)
                 assert ros.velocity[0] == msg.velocity[0]
@@ -246,6 +250,9 @@ def test_road_bag_read_back_by_anyreader_and_rclpy(tmp_path, store):
     np.testing.assert_array_equal(road[:, 0], stamps)
     np.testing.assert_array_equal(road[:, 1], prof.z)          # doubles copied exactly
     np.testing.assert_array_equal(np.array(seen['hub_displacement'])[:, 1], 0.0)
+    slope = np.array(seen['road_slope'])
+    np.testing.assert_array_equal(slope[:, 0], stamps)
+    np.testing.assert_array_equal(slope[:, 1], eff.slope)       # the cams' slope
     joint = np.array(seen['joint_states'])
     np.testing.assert_array_equal(joint[:, 1], angle)
     # 54 km/h: the wheel speed 15 m/s / r_e (differences of the distance: round-off)

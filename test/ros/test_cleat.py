@@ -174,3 +174,46 @@ def test_previous_run_is_not_overwritten(run, capsys):
     assert main(['cleat', '--height', '0.01', '--length', '0.02', '--speed-kmh', '60',
                  '--out', str(run), '--config', SEED_YAML]) == 2
     assert 'previous run' in capsys.readouterr().err
+
+
+def test_the_replay_with_the_slope_input_is_the_frequency_domain_slope_response(run, tmp_path):
+    """
+    The time-domain slope input (``-p contact.slope_input:=true``) against the FRF.
+
+    The cleat's input bag carries the cams' slope as /road_slope; a bag of that slope on
+    a flat road (the same joints and stamps, heights zero) replayed with the slope input
+    is the engine's response to beta alone. Independent solver: ``irfft(H B)`` with the
+    FRF of the rolling tire built with ``road_slope=True`` and the time domain's damping
+    (``SpeedForm.viscous_at_speed``), as for F_z: below 500 Hz, on the scale of each
+    channel, 1 % (the bound of the F_z test and its reasons; measured 8e-5). The
+    difference of two replays, with and without the slope, is not used: the two variants'
+    height responses differ by their reductions, 1.3 % of the slope part. The cleat's own
+    ``fx_slope_n`` (the complex-stiffness FRF) differs from both by the damping models:
+    2.5 % here, reported, not checked.
+    """
+    from tirecav_core.rolling import SpeedForm
+    inp = bags.read_inputs(str(run / 'input_bag'))
+    beta = inp.slope
+    # (the CSV's 10 significant digits)
+    np.testing.assert_allclose(beta, _csv(run / 'effective_road.csv')['slope_rad'],
+                               rtol=0, atol=1e-9 * np.abs(beta).max())
+    flat = tmp_path / 'flat'
+    bags.write_input_bag(str(flat), inp.stamp_ns, np.zeros(beta.size),
+                         wheel_angle=inp.wheel_angle, wheel_rate=inp.wheel_rate,
+                         slope=beta)
+    out = tmp_path / 'sloped'
+    assert main(['replay', str(flat), '--out', str(out / 'bag'), '--csv',
+                 str(out / 'w.csv'), '--config', SEED_YAML, '-p',
+                 'contact.slope_input:=true', '--quiet']) == 0
+    sloped = _csv(out / 'w.csv')
+    form = SpeedForm.build(ModelConfig.from_yaml(SEED_YAML), 'deformed', road_slope=True)
+    system = form.viscous_at_speed(round(KMH / 3.6 * 1000.0) / 1000.0)
+    n = beta.size
+    freq = np.fft.rfftfreq(8 * n, 1.0 / RATE)
+    freq[0] = 1e-3 * freq[1]
+    H = system.frf(freq, inputs=['road-slope'], outputs=['fx', 'my'])[:, :, 0]
+    B = np.fft.rfft(beta, 8 * n)
+    for k, name in enumerate(('fx_n', 'my_nm')):
+        pred = _below(np.fft.irfft(H[:, k] * B, 8 * n)[:n])
+        err = np.max(np.abs(_below(sloped[name]) - pred)) / np.max(np.abs(pred))
+        assert err < 0.01, (name, err)

@@ -7,15 +7,17 @@ The profile (flat run-in, cleat, flat run-out) is enveloped by the tire's tandem
 (:mod:`tirecav_core.enveloping`; ``--enveloping`` as ``tirecav road``), sampled in time at
 ``--rate-hz`` and written to ``DIR``:
 
-- ``input_bag/``: ``road_height`` (the effective height w), ``hub_displacement`` (zeros)
-  and ``joint_states`` (rolling without slip), as ``tirecav road`` writes them;
+- ``input_bag/``: ``road_height`` (the effective height w), ``road_slope`` (beta, the
+  cams only), ``hub_displacement`` (zeros) and ``joint_states`` (rolling without slip),
+  as ``tirecav road`` writes them;
 - ``output_bag/`` and ``replay.csv``: the bag replayed by ``tirecav replay`` (the same
   code: :func:`tirecav_ros.cli.cmd_replay.run`), the six wrench components;
 - ``effective_road.csv``: t, distance, raw profile, effective height w and slope beta;
 - ``spindle.csv``: the replayed wrench plus ``fx_slope``, ``my_slope``, ``mz_slope``, the
   response of the linear model to the effective slope (input ``road-slope`` of
-  :func:`tirecav_core.model.build_model`, by its frequency response and superposed: the
-  node and the replay do not take the slope as an input yet);
+  :func:`tirecav_core.model.build_model`, by its frequency response with the complex
+  stiffness, superposed on the height-only replay; ``tirecav replay input_bag -p
+  contact.slope_input:=true`` gives it in the time domain instead);
 - ``spectra.csv`` and ``spindle.png``: time histories and amplitude spectra
   ``|X(f)| = |sum x_i e^(-2 pi i f t_i)| dt`` [N/Hz, N m/Hz] of F_z, of F_x and of M_y
   (both with their slope part), the cavity band 190-260 Hz marked.
@@ -164,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
     # the joint velocity sets the replay's speed: the tire turns at speed / r_e
     bags.write_input_bag(in_bag, bags.seconds_to_ns(t), prof.z, wheel_angle=angle,
                          wheel_rate=road.wheel_rate(t, prof.distance, r_e),
-                         write_hub=True, wheel_joint=config.values['wheel_joint'])
+                         write_hub=True, wheel_joint=config.values['wheel_joint'],
+                         slope=eff.slope if np.any(eff.slope) else None)
     print(f'cleat {1e3 * h:g} mm x {1e3 * length:g} mm at {args.speed_kmh:g} km/h: '
           f'{n} samples at {rate:g} Hz over {total:.3f} m')
     print(describe_enveloping(model, cams, win, prof.z, eff.slope))

@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
     stamps = bags.seconds_to_ns(prof.t - prof.t[0] + args.start_time)
     counts = bags.write_input_bag(args.out, stamps, prof.z, hub=hub, wheel_angle=angle,
                                   wheel_rate=rate, write_hub=args.hub_zero,
-                                  wheel_joint=config.values['wheel_joint'])
+                                  wheel_joint=config.values['wheel_joint'], slope=slope)
     print(f'{args.file}: {got.delimiter}-separated, decimal {got.decimal!r}, columns '
           f'{got.columns[0]!r} [{got.units[0]}] and {got.columns[1]!r} [{got.units[1]}]')
     print(f'{prof.t.size} samples over {prof.t[-1] - prof.t[0]:.4g} s '

@@ -212,7 +212,11 @@ def replay(args: argparse.Namespace, setups=None, progress: Optional[Progress] =
         tb = time.perf_counter()
         progress.stage(f'run {label}')
         res = sim.run(inputs.time_s(), inputs.road, inputs.hub, inputs.wheel_angle,
-                      speed=wheel_speed(inputs, sim, config))
+                      speed=wheel_speed(inputs, sim, config),
+                      slope=inputs.slope if sim.road_slope else None)
+        if sim.road_slope and inputs.slope is None:
+            print(f'tirecav replay: warning: [{label}] contact.slope_input is on but the bag '
+                  f'has no {topics.slope} messages: the slope is 0', file=sys.stderr)
         t_setup += tb - ta
         t_run += time.perf_counter() - tb
         # Status names ('ok', 'rejected_stamp', ...); BatchResult stores indices.
@@ -275,6 +279,14 @@ def _summary(args, results, counts, marks) -> int:
         if ignored:
             print('  ignored (as the node ignores them): ' +
                   ', '.join(f'{k} {v}' for k, v in ignored.items()))
+        n_slope = inputs.counts.get('road_slope', 0)
+        if n_slope and cfg.contact.slope_input:
+            print(f'  slope: {n_slope} {top.slope} messages, '
+                  + ', '.join(f'{k} {inputs.counts.get(k, 0)}' for k in
+                              ('slope_missing', 'slope_unmatched', 'slope_nonfinite')))
+        elif n_slope:
+            print(f'  {n_slope} {top.slope} messages ignored: contact.slope_input is false '
+                  '(-p contact.slope_input:=true steps each road sample with its slope)')
         rate = inputs.wheel_rate
         if rate is not None and np.any(np.isfinite(rate)):
             from tirecav_core.model import rolling_radius_of

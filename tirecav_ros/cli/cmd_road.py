@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         progress.stage('bag')
         counts = bags.write_input_bag(args.out, stamps, prof.z, hub=hub, wheel_angle=angle,
                                       wheel_rate=rate, write_hub=args.hub_zero,
-                                      wheel_joint=config.values['wheel_joint'])
+                                      wheel_joint=config.values['wheel_joint'], slope=slope)
     n_low, n_nyq = road.iso8608_band(speed, args.duration, args.rate_hz)
     print(f'ISO 8608 class {args.iso_class}: {prof.t.size} samples at {args.rate_hz:g} Hz, '
           f'{speed:.3f} m/s over {prof.distance[-1]:.1f} m')
