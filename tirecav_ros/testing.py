@@ -187,7 +187,7 @@ def _stop(proc: subprocess.Popen) -> None:
 def run_node(road, rate_hz: float, params: Optional[Mapping[str, object]] = None,
              namespace: str = '', *, log_dir: Optional[str] = None,
              startup_timeout_s: float = STARTUP_TIMEOUT_S,
-             answer_timeout_s: float = ANSWER_TIMEOUT_S) -> NDArray:
+             answer_timeout_s: float = ANSWER_TIMEOUT_S, slope=None) -> NDArray:
     """
     Run the node on a road over DDS; return its wrenches in input order.
 
@@ -212,6 +212,9 @@ def run_node(road, rate_hz: float, params: Optional[Mapping[str, object]] = None
     startup_timeout_s, answer_timeout_s : float
         Longest wait for the match [s], and for the next wrench once all samples are
         sent [s].
+    slope : array_like, shape (N,), optional
+        Effective road slopes [rad], published on ``road_slope`` (``vector.x``) with each
+        road sample's stamp, just before it; sets ``contact.slope_input`` true.
 
     Returns
     -------
@@ -230,6 +233,13 @@ def run_node(road, rate_hz: float, params: Optional[Mapping[str, object]] = None
 
     """
     road = _check(road, rate_hz, params, namespace)
+    params = dict(params or {})
+    if slope is not None:
+        slope = np.asarray(slope, dtype=float)
+        if slope.shape != road.shape:
+            raise ParameterError('slope', f'expected one slope per road sample, shape '
+                                 f'{road.shape}, got {slope.shape}')
+        params['contact.slope_input'] = True
     ns = namespace.rstrip('/')
     if ns and not ns.startswith('/'):
         ns = '/' + ns
@@ -238,14 +248,15 @@ def run_node(road, rate_hz: float, params: Optional[Mapping[str, object]] = None
     os.makedirs(work, exist_ok=True)
     try:
         with free_domain() as domain:
-            return _run(road, float(rate_hz), dict(params or {}), ns, domain, work,
-                        startup_timeout_s, answer_timeout_s)
+            return _run(road, float(rate_hz), params, ns, domain, work,
+                        startup_timeout_s, answer_timeout_s, slope)
     finally:
         if own_dir:
             shutil.rmtree(work, ignore_errors=True)
 
 
-def _run(road, rate_hz, params, ns, domain, work, startup_timeout_s, answer_timeout_s):
+def _run(road, rate_hz, params, ns, domain, work, startup_timeout_s, answer_timeout_s,
+         slope=None):
     argv = node_command() + ['--ros-args']
     if ns:
         argv += ['-r', f'__ns:={ns}']
@@ -261,11 +272,11 @@ def _run(road, rate_hz, params, ns, domain, work, startup_timeout_s, answer_time
         proc = subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT)
     client = None
     try:
-        client = _Client(domain, ns)
+        client = _Client(domain, ns, slope is not None)
         client.wait_matched(proc, startup_timeout_s, log_path)
         period_ns = 1e9 / rate_hz
         stamps = T0_NS + np.round(np.arange(road.size) * period_ns).astype(np.int64)
-        client.stream(stamps, road, rate_hz)
+        client.stream(stamps, road, rate_hz, slope)
         client.wait_answers(road.size, answer_timeout_s)
         wrench = np.full((road.size, 6), np.nan)
         index = {int(s): i for i, s in enumerate(stamps)}
@@ -287,12 +298,12 @@ def _run(road, rate_hz, params, ns, domain, work, startup_timeout_s, answer_time
 class _Client:
     """The feeding side: a publisher of road_height, a subscriber of spindle_wrench."""
 
-    def __init__(self, domain: int, ns: str) -> None:
+    def __init__(self, domain: int, ns: str, with_slope: bool = False) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
 
-        from geometry_msgs.msg import PointStamped, WrenchStamped
+        from geometry_msgs.msg import PointStamped, Vector3Stamped, WrenchStamped
         from tirecav_ros.qos import stream_qos
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -301,6 +312,8 @@ class _Client:
         self._lock = threading.Lock()
         self._received: list = []
         self.pub = self.node.create_publisher(PointStamped, f'{ns}/road_height', qos)
+        self.slope_pub = (self.node.create_publisher(Vector3Stamped, f'{ns}/road_slope',
+                                                     qos) if with_slope else None)
         self.sub = self.node.create_subscription(WrenchStamped, f'{ns}/spindle_wrench',
                                                  self._on_wrench, qos)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -333,7 +346,9 @@ class _Client:
     def wait_matched(self, proc, timeout: float, log_path: str) -> None:
         end = time.monotonic() + timeout
         while not (self.pub.get_subscription_count() >= 1
-                   and self.sub.get_publisher_count() >= 1):
+                   and self.sub.get_publisher_count() >= 1
+                   and (self.slope_pub is None
+                        or self.slope_pub.get_subscription_count() >= 1)):
             if proc.poll() is not None:
                 raise InputError(f'run_node: the node exited with status {proc.returncode} '
                                  f'before the match; log tail:\n{_tail(log_path)}')
@@ -342,14 +357,18 @@ class _Client:
                                  f'within {timeout:g} s; log tail:\n{_tail(log_path)}')
             time.sleep(0.005)
 
-    def stream(self, stamps, road, rate_hz: float) -> None:
+    def stream(self, stamps, road, rate_hz: float, slope=None) -> None:
         """Publish sample i at i / rate_hz after now, never waiting for answers."""
-        from tirecav_ros.conversions import road_msg
+        from tirecav_ros.conversions import hub_msg, road_msg
         t0 = time.monotonic()
         for i, (stamp, z) in enumerate(zip(stamps, road)):
             wait = t0 + i / rate_hz - time.monotonic()
             if wait > 0.0005:
                 time.sleep(wait)
+            if slope is not None:
+                msg = hub_msg(int(stamp), 0.0)
+                msg.vector.x = float(slope[i])
+                self.slope_pub.publish(msg)
             self.pub.publish(road_msg(int(stamp), float(z)))
 
     def wait_answers(self, count: int, timeout: float) -> None:

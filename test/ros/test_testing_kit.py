@@ -29,13 +29,13 @@ def road(n=N, rate_hz=RATE_HZ):
     return 1e-3 * np.sin(2 * np.pi * 30.0 * t) + 2e-4 * rng.standard_normal(n)
 
 
-def offline(z, rate_hz=RATE_HZ, params=COARSE_MODEL):
+def offline(z, rate_hz=RATE_HZ, params=COARSE_MODEL, slope=None):
     """Return Simulator.run of the samples, with the node's times (integer ns)."""
     from tirecav_core.simulation import Simulator
     sim = Simulator(ModelConfig.from_params(dict(params)), case='deformed',
                     background=False, switchable=False)
     stamps = testing.T0_NS + np.round(np.arange(z.size) * 1e9 / rate_hz).astype(np.int64)
-    return np.asarray(sim.run((stamps - stamps[0]) / 1e9, z).wrench)
+    return np.asarray(sim.run((stamps - stamps[0]) / 1e9, z, slope=slope).wrench)
 
 
 #: The node steps sample by sample, the offline engine integrates runs of samples at
@@ -87,6 +87,19 @@ def test_parameters_reach_the_node(tmp_path):
     coupled = offline(z)
     assert np.abs(coupled - want).max() > 1e3 * STEP_VS_BATCH * np.abs(want).max()
     assert (tmp_path / 'spindle_loads_node.log').exists()
+
+
+@pytest.mark.dds
+def test_a_road_slope_reaches_the_node(tirecav_run_node):
+    """``slope=``: each sample's slope goes with it; the engine's wrenches with the slope."""
+    z = road(600)
+    beta = 2e-3 * np.sin(2 * np.pi * 8.0 * np.arange(z.size) / RATE_HZ)
+    got = tirecav_run_node(z, RATE_HZ, params=COARSE_MODEL, slope=beta)
+    want = offline(z, params={**COARSE_MODEL, 'contact.slope_input': True}, slope=beta)
+    np.testing.assert_allclose(got, want, rtol=0.0,
+                               atol=STEP_VS_BATCH * np.abs(want).max())
+    # quasi-static F_x = -(W - R_x) beta at 8 Hz, far below the fore-aft modes
+    assert np.abs(want[:, 0]).max() > 0.5 * 4000.0 * 2e-3
 
 
 def test_the_domain_is_free_and_held(tirecav_domain_id):
