@@ -211,7 +211,9 @@ def run_node(road, rate_hz: float, params: Optional[Mapping[str, object]] = None
         directory, removed afterwards) and of its ROS logs when ``ROS_HOME`` is unset.
     startup_timeout_s, answer_timeout_s : float
         Longest wait for the match [s], and for the next wrench once all samples are
-        sent [s].
+        sent [s]; the wait ends at once when the node's ``/diagnostics`` count every
+        sample received and every wrench it published has arrived (a rejected sample
+        gets none).
     slope : array_like, shape (N,), optional
         Effective road slopes [rad], published on ``road_slope`` (``vector.x``) with each
         road sample's stamp, just before it; sets ``contact.slope_input`` true.
@@ -316,6 +318,15 @@ class _Client:
                                                      qos) if with_slope else None)
         self.sub = self.node.create_subscription(WrenchStamped, f'{ns}/spindle_wrench',
                                                  self._on_wrench, qos)
+        # The node's own account of the samples: once it has taken every one and every
+        # wrench it published has arrived, a sample without a wrench will never get one.
+        from diagnostic_msgs.msg import DiagnosticArray
+        from tirecav_core.parameters import NODE_NAME
+        from tirecav_ros.qos import DIAGNOSTICS_QOS
+        self._fqn = f'{ns}/{NODE_NAME}'
+        self._status: dict = {}
+        self.diag_sub = self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                                      self._on_diagnostics, DIAGNOSTICS_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True,
@@ -334,6 +345,25 @@ class _Client:
         item = (stamp_to_ns(msg.header.stamp), msg_to_wrench(msg))
         with self._lock:
             self._received.append(item)
+
+    def _on_diagnostics(self, msg) -> None:
+        from tirecav_ros.conversions import values_of
+        for st in msg.status:
+            if st.name == self._fqn:
+                with self._lock:
+                    self._status = values_of(st.values)
+
+    def accounted(self, count: int) -> bool:
+        """Whether the node reports ``count`` samples received and their wrenches in."""
+        with self._lock:
+            v, got = self._status, len(self._received)
+        try:
+            return (int(v['inputs_received']) >= count
+                    and int(v['outputs_published']) + int(v['outputs_failed'])
+                    >= int(v['inputs_taken'])
+                    and got >= int(v['outputs_published']))
+        except (KeyError, ValueError):
+            return False
 
     def received(self) -> list:
         with self._lock:
@@ -373,7 +403,7 @@ class _Client:
 
     def wait_answers(self, count: int, timeout: float) -> None:
         last, deadline = -1, 0.0
-        while self.count() < count:
+        while self.count() < count and not self.accounted(count):
             now = time.monotonic()
             n = self.count()
             if n != last:
