@@ -532,3 +532,31 @@ def test_road_slope_is_ignored_without_the_input_and_checked_with_it(sloped_sim,
     sloped_sim.step(0.0, 0.0)
     result = sloped_sim.step(1e-4, 0.0, slope=float('nan'))
     assert result.status == 'rejected_nonfinite' and 'slope=nan' in result.message
+
+
+def test_tube_grid_with_the_slope_input_equals_direct_builds():
+    """
+    With the slope input a tube grid variant is never a wrong reflection of its partner.
+
+    The reflection th -> -th turns a road rising ahead into one rising behind: the
+    slope's input column changes sign, which the mirror check (``mirror_transform``:
+    ``T B_s = B_t``) does not allow, so each angle is decomposed itself. Each equals an
+    independent decomposition of ``build_model(..., road_slope=True)`` at its angle: FRF
+    over 10-500 Hz to 1e-9 of its largest entry, as the mirrored variants are checked.
+    """
+    from tirecav_core.parameters import ModelConfig
+    from tirecav_core.variants import VariantKey
+    cfg = ModelConfig.default().with_values({
+        **TINY, 'reduction.angle_step_deg': 90.0, 'contact.slope_input': True,
+        'controls.secondary_cavities.enabled': True})
+    factory = VariantFactory(cfg)
+    f = np.linspace(10.0, 500.0, 120)
+    combo = (True, True, False, None)
+    for index in range(4):
+        variant = factory.get(VariantKey.of(combo, index))
+        assert variant.modal.input_names == ('road', 'hub', 'road-slope')
+        system = build_model(cfg, wheel_angle_rad=variant.angle_rad, road_slope=True).system
+        direct = ModalStateSpace.from_system(system).reduce(factory.fmax_hz, rtol=SILENT_RTOL)
+        H, Hd = variant.modal.frf(f), direct.frf(f)
+        assert np.max(np.abs(H - Hd)) < 1e-9 * np.max(np.abs(Hd)), index
+    assert not factory.mirrored
