@@ -14,7 +14,10 @@ ratio, the agreement of the two outputs, the per-sample ``step`` time and the co
 discretizing an interval not seen before (jittered stamps).
 
 Usage: ``.venv/bin/python bench/bench_batch.py [--seconds S] [--dlsim-seconds S]
-[--blas-threads N] [--speed-kmh V]``. ``--speed-kmh`` builds the rolling tire
+[--blas-threads N] [--speed-kmh V] [--default [--slope]]``. ``--slope`` (with
+``--default``) also builds the variant with the road-slope input
+(``contact.slope_input``) and prints its rate with road and slope live against the
+variant without it, road only, in the same process. ``--speed-kmh`` builds the rolling tire
 (``rolling.speed``; ``docs/model.md`` 11): both circumferential families, the gyroscopic
 and convective terms. ``--default`` takes the default file as it is (tubes and damping
 off) and its variant as the node and the replay build it (``VariantFactory``: at a speed,
@@ -68,6 +71,8 @@ def main() -> int:
                              'controls on)')
     parser.add_argument('--speed-kmh', type=float, default=0.0,
                         help='rolling speed of the tire [km/h] (default 0: standing)')
+    parser.add_argument('--slope', action='store_true',
+                        help='with --default: also the variant with the road-slope input')
     parser.add_argument('--blas-threads', default='1',
                         help='OPENBLAS_NUM_THREADS for this run (default 1)')
     args = parser.parse_args()
@@ -136,6 +141,25 @@ def main() -> int:
     print(f'outputs: {E.shape[0]} active, {E.shape[1]} computed (the others their '
           f'multiples); every active output computed: {args.seconds / t_all:.0f} x real '
           f'time; ratio {t_all / t_long:.2f}')
+    if args.slope and args.default:
+        sloped_cfg = cfg.with_values({'contact.slope_input': True})
+        sf = VariantFactory(sloped_cfg)
+        start = time.perf_counter()
+        sred = sf.get(sf.key(combo_of({
+            'cavity.enabled': True, 'controls.secondary_cavities.enabled': False,
+            'controls.acoustic_damping.enabled': False,
+            'controls.acoustic_damping.loss_factor': 0.03}))).modal
+        s_build = time.perf_counter() - start
+        sdisc = sred.discretize(1.0 / FS, HOLD)
+        t = np.arange(n_long) / FS
+        u_slope = np.column_stack([u_long, 2e-3 * np.sin(2 * np.pi * 3.0 * t)
+                                   + 1e-4 * np.sin(2 * np.pi * 230.0 * t)])
+        sdisc.simulate(u_slope[:10000])
+        t_slope = best_of(lambda: sdisc.simulate(u_slope), args.repeat)
+        print(f'with the slope input (contact.slope_input; variant {s_build:.2f} s, '
+              f'{sred.n_modes} modes, {sdisc.n_observable} with an output), road and slope '
+              f'live: {args.seconds / t_slope:.0f} x real time; against the variant without '
+              f'it, road only: ratio {t_slope / t_long:.2f}')
 
     n_short = int(args.dlsim_seconds * FS)
     u = u_long[:n_short]
