@@ -92,8 +92,16 @@ def test_play_rejects_bad_bags(tmp_path, capsys):
     assert main(['play', str(path), '--rate', '0']) == 2
 
 
-def test_node_driven_replay_equals_offline_replay(ros, start_process, tmp_path):
-    """Player + node (sim time) + recorder give the offline replay's wrenches."""
+@pytest.mark.parametrize('slope', [False, True], ids=['height', 'height-and-slope'])
+def test_node_driven_replay_equals_offline_replay(ros, start_process, tmp_path, slope):
+    """
+    Player + node (sim time) + recorder give the offline replay's wrenches.
+
+    The bag carries the cams' slope (/road_slope). Without ``contact.slope_input`` the node
+    does not read it (the player plays it unread); with it the player's bag order (each
+    sample's slope before its height) reaches the node over DDS, which pairs them by
+    stamp, and the offline replay with the same input gives the same wrenches.
+    """
     from geometry_msgs.msg import WrenchStamped
     from ros_harness import node_executable
     exe = node_executable()
@@ -110,6 +118,8 @@ def test_node_driven_replay_equals_offline_replay(ros, start_process, tmp_path):
     # other over DDS: the node may take the first road sample before the first
     # joint_states. Configured at the bag's speed, both run it from the first sample.
     speed = ['-p', f'rolling.speed:={60.0 / 3.6!r}']
+    if slope:
+        speed += ['-p', 'contact.slope_input:=true']
     assert main(['replay', str(road), '--out', str(offline), '--config', config,
                  *speed]) == 0
     stamps, wrench, _ = bags.read_wrenches(str(offline))

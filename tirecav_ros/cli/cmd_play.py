@@ -15,7 +15,11 @@ published as ``/fl/road_height``, for a node started with ``-r __ns:=/fl``); ``-
 FROM:=TO`` (repeatable) publishes the bag topic FROM (a relative FROM is taken from the
 root, like the bag's names) as TO (a relative TO resolves in NS), and the first matching
 rule wins; ``/clock`` stays global. ``--wait-subscribers S`` waits up to S seconds for a
-subscriber on every data topic before it starts. At the end the player waits until every
+subscriber on every ``road_height`` topic of the bag (every data topic when it has none),
+then up to :data:`SETTLE_S` more for the others, before it starts: a node's side inputs
+and its ``road_slope`` subscription exist before its ``road_height`` one, and a default
+node does not read the ``road_slope`` its bag may carry (named at the start, played
+anyway). At the end the player waits until every
 subscriber has acknowledged every message (RELIABLE) before it exits.
 """
 
@@ -25,6 +29,9 @@ from tirecav_core.errors import InputError, ParameterError
 from tirecav_ros import names
 
 QOS_DEPTH = 1000
+#: After the ``road_height`` topics are matched, how long the other topics may still take
+#: to be matched before the play starts without them [s].
+SETTLE_S = 1.0
 
 
 def register(subparsers) -> None:
@@ -47,7 +54,9 @@ def register(subparsers) -> None:
     parser.add_argument('-r', '--remap', action='append', default=[], metavar='FROM:=TO',
                         help='publish bag topic FROM as TO (repeatable)')
     parser.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
-                        help='wait up to S seconds for a subscriber on every topic')
+                        help='wait up to S seconds for a subscriber on each road_height '
+                             'topic (every topic when there is none), then up to 1 s for '
+                             'the others')
     parser.add_argument('--ack-timeout', type=float, default=30.0, metavar='S',
                         help='wait up to S seconds at the end for acknowledgements')
     parser.set_defaults(func=run)
@@ -131,9 +140,28 @@ def published_names(namespace: str, remaps):
     return name
 
 
-def _play(args, topics, classes, targets) -> int:
+def _wait_subscribers(pubs, targets, timeout: float) -> None:
+    """Wait for the road topics' subscribers (the error), then briefly for the others."""
+    import sys
     import time
+    road = [t for t in pubs if targets[t].rsplit('/', 1)[-1] == 'road_height'] or list(pubs)
+    deadline = time.monotonic() + timeout
+    while any(pubs[t].get_subscription_count() == 0 for t in road):
+        if time.monotonic() > deadline:
+            missing = [targets[t] for t in road if pubs[t].get_subscription_count() == 0]
+            raise InputError(f'no subscriber on {", ".join(missing)} after {timeout:g} s')
+        time.sleep(0.05)
+    settle = min(time.monotonic() + SETTLE_S, max(deadline, time.monotonic()))
+    while any(p.get_subscription_count() == 0 for p in pubs.values()):
+        if time.monotonic() > settle:
+            unread = [targets[t] for t, p in pubs.items() if p.get_subscription_count() == 0]
+            print(f'tirecav play: no subscriber on {", ".join(unread)}: played unread',
+                  file=sys.stderr)
+            return
+        time.sleep(0.05)
 
+
+def _play(args, topics, classes, targets) -> int:
     import rclpy
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
@@ -151,14 +179,7 @@ def _play(args, topics, classes, targets) -> int:
         pubs = {t: node.create_publisher(classes[t], targets[t], qos) for t in topics}
         clock_pub = node.create_publisher(Clock, '/clock', qos) if args.clock else None
         if args.wait_subscribers > 0.0:
-            deadline = time.monotonic() + args.wait_subscribers
-            while any(p.get_subscription_count() == 0 for p in pubs.values()):
-                if time.monotonic() > deadline:
-                    missing = [targets[t] for t, p in pubs.items()
-                               if p.get_subscription_count() == 0]
-                    raise InputError(f'no subscriber on {", ".join(missing)} after '
-                                     f'{args.wait_subscribers:g} s')
-                time.sleep(0.05)
+            _wait_subscribers(pubs, targets, args.wait_subscribers)
         published = 0
         while True:
             published += _play_once(args, topics, classes, pubs, clock_pub,
