@@ -72,12 +72,19 @@ class Sidewall:
     (a Winkler foundation, as in the ring-on-foundation tire models of Gong, TU Delft
     1993, and Huang and Soedel, J. Sound Vib. 115, 1987).
 
-    The band carries the prestress ``N_th0 = p a`` (hoop) and ``N_x0 = T sin alpha =
-    p c / 2`` (the sidewalls' axial pull). With the follower inflation pressure the
-    second-order potential of the pressurised band is (per unit area)
-    ``N_th0 ((w_th - v)/a)^2 / 2 - (p / a)(v^2 + w^2 - v w_th + w v_th) / 2 + N_x0 w_x^2 / 2``,
+    At the belt edge each meridian pulls along its tangent, at ``alpha`` to the chord:
+    inward ``T cos alpha = p c cot(alpha) / 2`` and axially outward ``T sin alpha = p c / 2``
+    per unit circumference. The band's radial equilibrium (pressure p over the width L
+    outward, both sidewalls' pull ``F_r = 2 T cos alpha`` inward) gives the hoop prestress
+    ``N_th0 = a p_net``, ``p_net = p - F_r / L``: the net outward load of the band (0.69 p
+    for the default 195/65 R15; a cylinder without sidewalls has ``N_th0 = p a``). The
+    axial prestress is ``N_x0 = T sin alpha``. With the pressure and the sidewalls' pull
+    both normal to the band (the pull stays central under a rotation of the band; its
+    change with the belt edge's position is the foundation ``k_r``, ``k_t``), the
+    second-order potential of the prestressed band is (per unit area)
+    ``N_th0 ((w_th - v)/a)^2 / 2 - (p_net / a)(v^2 + w^2 - v w_th + w v_th) / 2 + N_x0 w_x^2 / 2``,
     which for ``w = W cos n th``, ``v = V sin n th`` is
-    ``(p / a)(n^2 - 1) W^2 / 2 + N_x0 l^2 W^2 / 2`` (averaged): the classical
+    ``(p_net / a)(n^2 - 1) W^2 / 2 + N_x0 l^2 W^2 / 2`` (averaged): the classical
     ``(n^2 - 1)`` pressure stiffness of a ring, zero for the rigid translation (n = 1)
     and the rotation (n = 0, V only) of the band.
 
@@ -91,6 +98,10 @@ class Sidewall:
         Foundation stiffness of both sidewalls per unit circumference [N/m^2].
     hoop_prestress, axial_prestress : float
         N_th0 and N_x0 [N/m].
+    radial_pull : float
+        F_r = 2 T cos alpha, both sidewalls' inward pull on the band [N/m].
+    outer_radius : float
+        The band's radius a [m].
 
     """
 
@@ -100,6 +111,13 @@ class Sidewall:
     tangential: float
     hoop_prestress: float
     axial_prestress: float
+    radial_pull: float = 0.0
+    outer_radius: float = 0.0
+
+    @property
+    def net_pressure(self) -> float:
+        """Return p_net = N_th0 / a [Pa], the band's net outward load (see the class)."""
+        return self.hoop_prestress / self.outer_radius if self.outer_radius else 0.0
 
     @classmethod
     def of(cls, tire: TireParameters) -> 'Sidewall':
@@ -114,11 +132,13 @@ class Sidewall:
         sa, ca = np.sin(alpha), np.cos(alpha)
         k_r = 0.5 * p * (alpha * sa + ca) / (sa - alpha * ca)
         k_t = p / (2.0 * alpha)
+        pull = 2.0 * tension * ca
         return cls(alpha=float(alpha), tension=float(tension),
                    radial=float(2.0 * k_r + tire.sidewall_radial_stiffness),
                    tangential=float(2.0 * k_t + tire.sidewall_tangential_stiffness),
-                   hoop_prestress=float(p * tire.outer_radius),
-                   axial_prestress=float(tension * sa))
+                   hoop_prestress=float((p - pull / tire.width) * tire.outer_radius),
+                   axial_prestress=float(tension * sa), radial_pull=float(pull),
+                   outer_radius=float(tire.outer_radius))
 
 
 def dm_matrix(tire: TireParameters, m: ArrayLike, n: ArrayLike) -> NDArray:
@@ -156,10 +176,10 @@ def dm_matrix(tire: TireParameters, m: ArrayLike, n: ArrayLike) -> NDArray:
         side = Sidewall.of(tire)
         unit = tire.youngs_modulus * tire.thickness / (
             (1.0 - nu ** 2) * tire.outer_radius ** 2)           # stiffness per area of 1
-        a, p = tire.outer_radius, tire.inflation_pressure
+        a, p_net = tire.outer_radius, side.net_pressure
         l_phys = m * np.pi / tire.width
         mat[..., 1, 1] += side.tangential / tire.width / unit
-        mat[..., 2, 2] += (side.radial / tire.width + p / a * (n ** 2 - 1.0)
+        mat[..., 2, 2] += (side.radial / tire.width + p_net / a * (n ** 2 - 1.0)
                            + side.axial_prestress * l_phys ** 2) / unit
     return mat
 

@@ -150,6 +150,50 @@ def test_stiffness_converges_as_every_set_grows_by_half(loaded):
     assert k1 == pytest.approx(k0, rel=0.02)
 
 
+@pytest.mark.parametrize('bulge', [0.02, 0.04, 0.06])
+def test_band_prestress_balances_pressure_and_sidewall_pull(bulge):
+    """
+    The hoop prestress is the band's radial equilibrium with the sidewalls' pull.
+
+    Independent geometry: the circle through the bead (radius b, axial 0) and the belt
+    edge (a, 0) whose arc bulges s axially, its tangent at the belt edge by finite
+    differences of points on it; the membrane tension p R along that tangent pulls the
+    edge inward by ``p R cos(angle to the radial)``. Per unit circumference the band's
+    width L carries p L outward and two such pulls inward, so
+    ``N_th0 / a = p - 2 p R cos / L`` (to 1e-8 p: the finite difference's round-off, 1e-9
+    of the tangent, and the difference of two terms of the order of p), and the
+    prestress stiffness ``(p_net / a)(n^2 - 1)`` of ``dm_matrix`` vanishes for the
+    rigid translation (n = 1) of the band.
+    """
+    from tirecav_core.shell import dm_matrix, Sidewall
+    tire = ModelConfig.default().with_values({'tire.sidewall.bulge': bulge}).tire
+    a, b, p, L = tire.outer_radius, tire.rim_radius, tire.inflation_pressure, tire.width
+    c = a - b
+    R = (c ** 2 / 4.0 + bulge ** 2) / (2.0 * bulge)          # chord c, sagitta s
+    centre = np.array([(a + b) / 2.0, bulge - R])             # (radial, axial)
+    start = np.arctan2(0.0 - centre[1], a - centre[0])        # the belt edge on the circle
+    eps = 1e-7
+
+    def point(t):
+        return centre + R * np.array([np.cos(t), np.sin(t)])
+    tangent = (point(start + eps) - point(start - eps)) / (2 * eps)
+    tangent /= np.linalg.norm(tangent)
+    assert point(start + 1e-3)[1] > 0.0                       # toward the bulge
+    cos_radial = abs(tangent[0])
+    side = Sidewall.of(tire)
+    assert side.tension == pytest.approx(p * R, rel=1e-12)
+    assert side.net_pressure == pytest.approx(p - 2 * p * R * cos_radial / L, abs=1e-8 * p)
+    assert side.hoop_prestress == pytest.approx(side.net_pressure * a, rel=1e-12)
+    assert side.axial_prestress == pytest.approx(p * c / 2.0, rel=1e-9)
+    # the prestress terms of the radial row cancel for n = 1 (foundation and DM aside)
+    bare = ModelConfig.default().with_values({'tire.sidewall.bulge': bulge,
+                                              'tire.inflation_pressure': 0.0}).tire
+    unit = tire.youngs_modulus * tire.thickness / ((1 - tire.poisson_ratio ** 2) * a ** 2)
+    extra = (dm_matrix(tire, 0, 1)[2, 2] - dm_matrix(bare, 0, 1)[2, 2]) * unit
+    # what is left at n = 1, m = 0 is the pressure part of the radial foundation
+    assert extra == pytest.approx((side.radial - Sidewall.of(bare).radial) / L, rel=1e-9)
+
+
 def test_rigid_ring_modes_of_the_band():
     """Wind-up (n = 0 torsion) and translation (n = 1) of the band on the rim below 100 Hz."""
     modes = shell_modes(REAL.tire, REAL.model, fmax_hz=200.0)

@@ -143,28 +143,30 @@ def test_pointwise_unilateral_contact_confirms_the_patch_of_the_end_condition():
     """
     The default tire's static contact solved element by element, no patch assumed.
 
-    ``validation.pointwise_contact`` (1 deg x 8 strips): the Signorini conditions hold
+    ``validation.pointwise_contact`` (0.5 deg x 8 strips): the Signorini conditions hold
     (q >= 0 by construction; no element enters the road and the pressure does no work on
     the gaps, both to 1e-12 of the depth and of W h: the rounding of the non-negative
     least squares), and the load is carried (1e-8: Brent's 1e-10 m on the depth times
     the stiffness, 3e5 N/m, is 3e-5 N, 7.5e-9 of the 4 kN). Against
     the Legendre field with a vanishing end pressure (``contact.find_patch``): its end
-    lies in the last loaded element (the pointwise end is only known to the element:
-    5-6 deg here, measured 5.64 deg), and the depth and the tangent stiffness, global
-    quantities, agree to 1 % (measured 0.5 % and 0.08 %; the pointwise values move by
-    0.01 % and 0.03 % from 1 to 0.5 deg elements, docs/validation.md "Pointwise contact").
+    lies within one element of the pointwise end (the elements' constant pressures place
+    the continuous end in the last loaded element or the first unloaded one: 6.5-7.5 deg
+    here; measured 7.38 deg against a pointwise end at 7.0 deg with 1 and 0.5 deg
+    elements), and the depth and the tangent stiffness, global quantities, agree to 1 %
+    (measured 0.4 % and 0.3 %, docs/validation.md "Pointwise contact").
     """
     from tirecav_core.contact import find_patch, vertical_stiffness
     cfg = ModelConfig.default()
     t, m, c = cfg.tire, cfg.model, cfg.contact
-    point = validation.pointwise_contact(cfg, element_deg=1.0)
+    element = 0.5
+    point = validation.pointwise_contact(cfg, element, 8, (40, 360))
     W, h = c.static_load, point['depth_m']
     assert point['load_n'] == pytest.approx(W, rel=1e-8)
     assert point['max_penetration_m'] <= 1e-12 * h
     assert point['complementarity_j'] <= 1e-12 * W * h
     theta_p, depth = find_patch(t, c, m)
     end = point['contact_end_deg']
-    assert end - 1.0 <= np.degrees(theta_p) <= end
+    assert abs(np.degrees(theta_p) - end) <= element
     assert depth == pytest.approx(h, rel=0.01)
     assert vertical_stiffness(t, m, theta_p) == pytest.approx(point['stiffness_n_per_m'],
                                                               rel=0.01)
