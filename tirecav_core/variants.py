@@ -1102,6 +1102,11 @@ def mirror_partners(angles_deg, n_angles: int) -> Dict[int, Tuple[int, Tuple[int
     return out
 
 
+#: Inputs that the reflection x -> -x (through the patch centre) negates: the fore-aft
+#: hub displacement and the effective road slope.
+MIRRORED_INPUTS = frozenset({'hub-x', 'road-slope'})
+
+
 def mirror_transform(source, target, perm: Tuple[int, ...]
                      ) -> Optional[Tuple[NDArray, NDArray, NDArray]]:
     """
@@ -1110,9 +1115,12 @@ def mirror_transform(source, target, perm: Tuple[int, ...]
     ``x_target[i] = sign[i] x_source[idx[i]]``: a coordinate labelled ``...:sin...``
     (sine-type shell and cavity coordinates, odd about the patch centre) changes sign,
     tube ``perm[j]`` of the target is tube j of the source, every other coordinate is
-    kept. With ``T`` that signed permutation, the check is ``T M_s T^T = M_t`` (and C,
-    K, K_loss), ``T B_s = B_t`` (and B_acc), ``Cx_t = S Cx_s T^T`` and ``D_t = S D_s``
-    with one sign ``S`` per output, entry by entry to :data:`MIRROR_RTOL`.
+    kept. The reflection x -> -x turns a fore-aft input into its negative (``hub-x``;
+    ``road-slope``: a road rising ahead rises behind), so each input has a sign ``P``
+    too (:data:`MIRRORED_INPUTS`). With ``T`` that signed permutation, the check is
+    ``T M_s T^T = M_t`` (and C, K, K_loss), ``T B_s P = B_t`` (and B_acc),
+    ``Cx_t = S Cx_s T^T`` and ``D_t = S D_s P`` with one sign ``S`` per output, entry by
+    entry to :data:`MIRROR_RTOL`.
 
     Returns
     -------
@@ -1120,6 +1128,8 @@ def mirror_transform(source, target, perm: Tuple[int, ...]
         The signed permutation.
     out_sign : ndarray, shape (n_out,)
         ``S``.
+    in_sign : ndarray, shape (n_in,)
+        ``P``.
 
     """
     if (source.input_names != target.input_names
@@ -1148,19 +1158,22 @@ def mirror_transform(source, target, perm: Tuple[int, ...]
         a = getattr(source, name)[np.ix_(idx, idx)] * np.outer(sign, sign)
         if not _agree(a, getattr(target, name)):
             return None
+    in_sign = np.array([-1.0 if name in MIRRORED_INPUTS else 1.0
+                        for name in source.input_names])
     for name in ('B', 'B_acc'):
-        if not _agree(sign[:, None] * getattr(source, name)[idx], getattr(target, name)):
+        if not _agree(sign[:, None] * getattr(source, name)[idx] * in_sign[None, :],
+                      getattr(target, name)):
             return None
     cx = source.Cx[:, idx] * sign[None, :]
     out_sign = np.ones(cx.shape[0])
     for o in range(cx.shape[0]):
-        row_s = np.concatenate([cx[o], source.D[o]])
+        row_s = np.concatenate([cx[o], source.D[o] * in_sign])
         row_t = np.concatenate([target.Cx[o], target.D[o]])
         if not _agree(row_s[None], row_t[None]):
             if not _agree(-row_s[None], row_t[None]):
                 return None
             out_sign[o] = -1.0
-    return idx, sign, out_sign
+    return idx, sign, out_sign, in_sign
 
 
 def _agree(a: NDArray, b: NDArray) -> bool:
@@ -1175,22 +1188,25 @@ def _agree(a: NDArray, b: NDArray) -> bool:
 
 
 def mirror_modal(modal: ModalStateSpace, idx: NDArray, sign: NDArray, out_sign: NDArray,
-                 state_labels) -> ModalStateSpace:
+                 in_sign: NDArray, state_labels) -> ModalStateSpace:
     """
     Return the modal system of the reflected assembly (:func:`mirror_transform`).
 
     With ``T`` the signed permutation and ``T1 = diag(T, T)`` on the first-order state
     ``[z; v]``: ``V' = T1 V``, ``W' = W T1^T``, ``S_static' = T1 S_static``,
     ``G2' = T G2``, ``G3' = T G3``, ``c' = S c``, ``D' = S D``; the eigenvalues and the
-    modal input matrix ``b = W Bs`` are unchanged.
+    modal input matrix ``b = W Bs`` are unchanged; every input column takes its sign
+    ``P`` (``in_sign``): ``b' = b P``, ``S_static' = T1 S_static P``, ``G' = T G P``,
+    ``D' = S D P``.
     """
     n = idx.size
     idx1 = np.concatenate([idx, idx + n])
     sign1 = np.concatenate([sign, sign])
+    p = np.asarray(in_sign, dtype=float)[None, :]
     return replace(modal, V=sign1[:, None] * modal.V[idx1], W=modal.W[:, idx1] * sign1[None, :],
-                   S_static=sign1[:, None] * modal.S_static[idx1],
-                   G2=sign[:, None] * modal.G2[idx], G3=sign[:, None] * modal.G3[idx],
-                   c=out_sign[:, None] * modal.c, D=out_sign[:, None] * modal.D,
-                   b=np.array(modal.b), lam=np.array(modal.lam),
+                   S_static=sign1[:, None] * modal.S_static[idx1] * p,
+                   G2=sign[:, None] * modal.G2[idx] * p, G3=sign[:, None] * modal.G3[idx] * p,
+                   c=out_sign[:, None] * modal.c, D=out_sign[:, None] * modal.D * p,
+                   b=np.array(modal.b) * p, lam=np.array(modal.lam),
                    state_labels=tuple(state_labels),
                    _cache=OrderedDict(), _lock=threading.Lock())

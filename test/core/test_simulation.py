@@ -536,27 +536,41 @@ def test_road_slope_is_ignored_without_the_input_and_checked_with_it(sloped_sim,
 
 def test_tube_grid_with_the_slope_input_equals_direct_builds():
     """
-    With the slope input a tube grid variant is never a wrong reflection of its partner.
+    With the slope input the reflected grid variants equal direct builds.
 
     The reflection th -> -th turns a road rising ahead into one rising behind: the
-    slope's input column changes sign, which the mirror check (``mirror_transform``:
-    ``T B_s = B_t``) does not allow, so each angle is decomposed itself. Each equals an
-    independent decomposition of ``build_model(..., road_slope=True)`` at its angle: FRF
-    over 10-500 Hz to 1e-9 of its largest entry, as the mirrored variants are checked.
+    slope's input column changes sign (``mirror_transform``: ``T B_s P = B_t`` with
+    ``P = -1`` for ``road-slope``), so the mirror partners are reflected with that sign.
+    Against an independent decomposition of ``build_model(..., road_slope=True)`` at each
+    angle, FRF over 10-500 Hz: the slope's column to 1e-9 of the largest entry (measured
+    2e-12); the road and hub columns differ from their direct builds exactly as they do
+    without the slope input (the rounding of two eigen-decompositions of this coarse tire,
+    up to 5e-9 on the reflected angles, the same to 1e-11 either way), and the angles
+    that are decomposed agree to round-off.
     """
     from tirecav_core.parameters import ModelConfig
     from tirecav_core.variants import VariantKey
-    cfg = ModelConfig.default().with_values({
-        **TINY, 'reduction.angle_step_deg': 90.0, 'contact.slope_input': True,
-        'controls.secondary_cavities.enabled': True})
-    factory = VariantFactory(cfg)
     f = np.linspace(10.0, 500.0, 120)
     combo = (True, True, False, None)
+    errors = {}
+    for slope in (False, True):
+        cfg = ModelConfig.default().with_values({
+            **TINY, 'reduction.angle_step_deg': 90.0, 'contact.slope_input': slope,
+            'controls.secondary_cavities.enabled': True})
+        factory = VariantFactory(cfg)
+        for index in range(4):
+            variant = factory.get(VariantKey.of(combo, index))
+            system = build_model(cfg, wheel_angle_rad=variant.angle_rad,
+                                 road_slope=slope).system
+            direct = ModalStateSpace.from_system(system).reduce(factory.fmax_hz,
+                                                                rtol=SILENT_RTOL)
+            H, Hd = variant.modal.frf(f), direct.frf(f)
+            scale = np.max(np.abs(Hd))
+            errors[slope, index] = np.abs(H - Hd).max(axis=(0, 1)) / scale
+            if slope:
+                assert variant.modal.input_names == ('road', 'hub', 'road-slope')
+                assert errors[slope, index][2] < 1e-9, index
+        assert len(factory.mirrored) == 2
     for index in range(4):
-        variant = factory.get(VariantKey.of(combo, index))
-        assert variant.modal.input_names == ('road', 'hub', 'road-slope')
-        system = build_model(cfg, wheel_angle_rad=variant.angle_rad, road_slope=True).system
-        direct = ModalStateSpace.from_system(system).reduce(factory.fmax_hz, rtol=SILENT_RTOL)
-        H, Hd = variant.modal.frf(f), direct.frf(f)
-        assert np.max(np.abs(H - Hd)) < 1e-9 * np.max(np.abs(Hd)), index
-    assert not factory.mirrored
+        np.testing.assert_allclose(errors[True, index][:2], errors[False, index], rtol=0,
+                                   atol=1e-11)
