@@ -1108,7 +1108,7 @@ MIRRORED_INPUTS = frozenset({'hub-x', 'road-slope'})
 
 
 def mirror_transform(source, target, perm: Tuple[int, ...]
-                     ) -> Optional[Tuple[NDArray, NDArray, NDArray]]:
+                     ) -> Optional[Tuple[NDArray, NDArray, NDArray, NDArray]]:
     """
     Return the reflection that maps AssembledSystem ``source`` onto ``target``, or None.
 
@@ -1194,10 +1194,9 @@ def mirror_modal(modal: ModalStateSpace, idx: NDArray, sign: NDArray, out_sign: 
 
     With ``T`` the signed permutation and ``T1 = diag(T, T)`` on the first-order state
     ``[z; v]``: ``V' = T1 V``, ``W' = W T1^T``, ``S_static' = T1 S_static``,
-    ``G2' = T G2``, ``G3' = T G3``, ``c' = S c``, ``D' = S D``; the eigenvalues and the
-    modal input matrix ``b = W Bs`` are unchanged; every input column takes its sign
-    ``P`` (``in_sign``): ``b' = b P``, ``S_static' = T1 S_static P``, ``G' = T G P``,
-    ``D' = S D P``.
+    ``G2' = T G2``, ``G3' = T G3``, ``c' = S c``, ``D' = S D``, each input column times
+    its sign ``P`` (``in_sign``: ``S_static P``, ``G P``, ``D P``); the eigenvalues are
+    unchanged and the modal input matrix ``b = W Bs`` becomes ``b P``.
     """
     n = idx.size
     idx1 = np.concatenate([idx, idx + n])

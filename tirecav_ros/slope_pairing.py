@@ -9,10 +9,12 @@ between them, so a road sample whose slope has not arrived waits for it, up to
 counted ``slope_missing``) only when the slope stream has shown it will not come: a later
 slope stamp arrived, the wait ran out, or the stream is stale (a wait ran out before and
 no slope came since, so later road samples do not wait again). A slope sample that
-matches no road sample is counted ``slope_unmatched``; a non-finite one
+matches no road sample (or is replaced by a later one of the same stamp) is counted
+``slope_unmatched``; road samples still waiting for their slope are ``slope_queued``; a
+non-finite one
 ``slope_rejected_nonfinite`` (its road sample takes the held slope, counted missing).
 
-Pure Python, no ROS: the road loop's thread calls every method (no lock).
+Pure Python, no ROS, not thread-safe: the node calls it under its lock.
 """
 
 from __future__ import annotations
@@ -71,6 +73,8 @@ class SlopePairing:
         if not math.isfinite(value):
             self.rejected_nonfinite += 1
             value = math.nan           # kept, so that its road sample does not wait
+        if stamp_ns in self._slopes:
+            self.unmatched += 1        # a second slope of one stamp: the last one counts
         self._slopes[stamp_ns] = value
         if self._newest_slope is None or stamp_ns > self._newest_slope:
             self._newest_slope = stamp_ns
@@ -138,4 +142,5 @@ class SlopePairing:
                 'slope_missing': self.missing, 'slope_unmatched': self.unmatched,
                 'slope_rejected_nonfinite': self.rejected_nonfinite,
                 'slope_rejected_malformed': self.rejected_malformed,
-                'slope_held_rad': self.held, 'last_slope_missing': self.last_missing}
+                'slope_queued': len(self._road), 'slope_held_rad': self.held,
+                'last_slope_missing': self.last_missing}

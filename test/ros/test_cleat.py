@@ -186,10 +186,13 @@ def test_the_replay_with_the_slope_input_is_the_frequency_domain_slope_response(
     FRF of the rolling tire built with ``road_slope=True`` and the time domain's damping
     (``SpeedForm.viscous_at_speed``), as for F_z: below 500 Hz, on the scale of each
     channel, 1 % (the bound of the F_z test and its reasons; measured 8e-5). The
-    difference of two replays, with and without the slope, is not used: the two variants'
-    height responses differ by their reductions, 1.3 % of the slope part. The cleat's own
-    ``fx_slope_n`` (the complex-stiffness FRF) differs from both by the damping models:
-    2.5 % here, reported, not checked.
+    difference of two replays, with and without the slope, is not used: the two variants
+    are reduced apart, and their height responses' differences would enter the slope
+    part. The cleat's own
+    ``fx_slope_n`` (the complex-stiffness FRF) differs from both by the damping models
+    (the time domain's viscous equivalent against the complex stiffness: 1.4-3 % of a
+    channel group on the default, ``validation.speed_time_domain_errors``), not checked
+    here.
     """
     from tirecav_core.rolling import SpeedForm
     inp = bags.read_inputs(str(run / 'input_bag'))

@@ -34,6 +34,7 @@ def test_pairing_waits_for_the_slope_of_its_own_stamp():
     p.add_road(20, 'b', now_ns=0)
     assert p.release(now_ns=1) == [('a', 0.1)]          # b waits: its slope may come
     assert p.queued == 1 and p.wait_ns_left(1) == WAIT_NS - 1
+    assert p.counts()['slope_queued'] == 1
     p.add_slope(20, 0.2)
     assert p.release(now_ns=2) == [('b', 0.2)]
     assert (p.matched, p.missing, p.unmatched) == (2, 0, 0)
@@ -65,12 +66,14 @@ def test_pairing_counts_what_will_not_come():
     assert p.release(now_ns=0) == [('e', 0.2)]
     assert p.rejected_nonfinite == 1 and p.missing == 4
     p.add_slope(60, 0.6)
-    p.add_slope(70, 0.7)
+    p.add_slope(70, 0.1)
+    p.add_slope(70, 0.7)                    # the same stamp again: the last one counts
     p.add_road(70, 'f', now_ns=0)           # 60 has no road sample
     assert p.release(now_ns=0) == [('f', 0.7)]
-    assert p.unmatched == 2 and p.matched == 2
+    assert p.unmatched == 3 and p.matched == 2
     counts = p.counts()
-    assert counts['slope_missing'] == 4 and counts['slope_unmatched'] == 2
+    assert counts['slope_missing'] == 4 and counts['slope_unmatched'] == 3
+    assert counts['slope_queued'] == 0
 
 
 # ------------------------------------------------------------------------ bags
@@ -112,11 +115,10 @@ def test_road_bag_carries_the_slope_and_the_replay_steps_with_it(tmp_path):
     cfg = small_slope_config(tmp_path)
     out = tmp_path / 'out'
     assert main(['replay', str(bag), '--out', str(out), '--config', cfg, '--quiet']) == 0
-    got = bags.read_wrenches(str(out))
+    _, w, _ = bags.read_wrenches(str(out))
     sim = Simulator(slope_config(), background=False, switchable=False)
     want = sim.run(inp.time_s(), inp.road, inp.hub, inp.wheel_angle,
                    speed=inp.wheel_rate * sim.rolling_radius, slope=inp.slope).wrench
-    w = got[1] if isinstance(got, tuple) else got
     np.testing.assert_allclose(w, want, rtol=0, atol=1e-9 * np.abs(want).max())
     # The slope's part: quasi-static F_x = -(W - R_x) beta (R_x a few % of W, the law of
     # test_model.test_road_slope_static_limit), and an ISO road's slope is mostly below
@@ -210,7 +212,7 @@ def test_node_steps_each_road_sample_with_the_slope_of_its_stamp(ros, tmp_path):
                             lambda v: v['inputs_received'] == str(n) and settled(v))
     assert values['slope_matched'] == str(stop)
     assert values['slope_missing'] == str(n - stop)
-    assert values['slope_unmatched'] == '0'
+    assert values['slope_unmatched'] == '0' and values['slope_queued'] == '0'
     assert str(stamps[-1]) in values['last_slope_missing']
     warned = [st.message for msg in ros.diagnostics for st in msg.status
               if st.name == '/spindle_loads' and st.level == st.WARN]
