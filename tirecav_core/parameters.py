@@ -323,6 +323,10 @@ SEED_PRESET: Mapping[str, Any] = MappingProxyType({
     'tire.bending_modulus': 0.0,
     'tire.density': 1350.0, 'tire.loss_factor': 0.03, 'tire.poisson_ratio': 0.4,
     'tire.sidewall.model': 'none',
+    # inert with the band pinned at the beads; stated so that the preset file and the
+    # preset stay one model whatever the real tire's sidewalls become
+    'tire.sidewall.bulge': 0.04, 'tire.sidewall.radial_stiffness': 1.0e5,
+    'tire.sidewall.tangential_stiffness': 2.0e4, 'tire.inflation_pressure': 2.2e5,
     'tire.tread_width': 0.0,
     'cavity.speed_of_sound': 343.0,
     'cavity.density': 1.21,

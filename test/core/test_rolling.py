@@ -222,12 +222,30 @@ def test_state_space_matches_frequency_domain_at_speed():
     np.testing.assert_allclose(Hs, H, rtol=0, atol=1e-8 * np.max(np.abs(H)))
 
 
-def test_real_tire_cavity_peaks_split_by_twice_the_rotation(real_80):
-    """Default tire on the road: F_z cavity peaks about 2 f_rot apart, growing with speed."""
-    f010 = cavity_frequency(ModelConfig.default())
-    # The loaded tire's road-driven vertical p = 1 peak lies above f_010 (237.0 Hz at
-    # rest, docs/model.md 9); the pair at 40 and 80 km/h stays within f_010 (1 + 15 %).
+def test_real_tire_cavity_pair_is_the_free_pair_opened_by_the_patch(real_80):
+    """
+    Default tire on the road: the F_z cavity pair is the free turning pair and the patch's split.
+
+    Rigid walls put the p = 1 pair at f_c -+ f_rot exactly
+    (``test_rigid_wall_annulus_splits_by_p_times_rotation``). The band's modes pull the
+    coupled pair (they lift the free tire's cavity peak 16 Hz above the rigid-wall f_010)
+    and, turning, pull its two members apart further: the free, axisymmetric tire turning
+    at the loaded tire's spin gives that pair, ``s`` (an independent computation, no patch;
+    23.3 Hz at 80 km/h against 2 f_rot = 22.6 Hz on the default). The patch adds the
+    standing split ``Delta`` of the pair (``validation.cavity_split``: vertical minus
+    fore-aft at rest), which the turning gas couples with ``s`` as two standing modes Delta
+    apart coupled by a gyroscopic term s / 2: ``sqrt(Delta^2 + s^2)``. Bound: the patch's
+    own change of the band's pull on each member is first order in the patch's coupling,
+    which at rest moves the two members apart by Delta: the pair lies within Delta of the
+    prediction. The pair grows with speed.
+    """
+    from tirecav_core.validation import cavity_split
+    cfg = ModelConfig.default()
+    f010 = cavity_frequency(cfg)
+    # the pair at 40 and 80 km/h stays within f_010 (1 + 15 %): 224-250 Hz
     lo, hi = f010, window(f010)[1]
+    delta = cavity_split(cfg)['cavity_split_hz']
+    assert delta > 0.0
     seps = []
     for v in (40.0, 80.0):
         tm = real_80[v]
@@ -235,12 +253,14 @@ def test_real_tire_cavity_peaks_split_by_twice_the_rotation(real_80):
         # 0.1 % of the smallest separation checked
         peaks = frf_peaks(tm.system, 'road', 'fz', lo, hi, 2, df=1.0, xtol=0.01)
         sep = peaks[1][0] - peaks[0][0]
-        f_rot = tm.spin_rad_s / (2.0 * np.pi)
         seps.append(sep)
         if v == 80.0:
-            # The hub sees the p = 1 pair at f_c -+ f_rot (rigid walls); the band's n = 1
-            # modes and the loaded-cavity split pull the coupled pair by a few Hz: 10 %.
-            assert sep == pytest.approx(2.0 * f_rot, rel=0.1), (peaks, f_rot)
+            free = build_model(cfg.with_values(
+                {'rolling.speed': tm.spin_rad_s * cfg.tire.outer_radius}), 'free')
+            assert free.spin_rad_s == pytest.approx(tm.spin_rad_s, rel=1e-12)
+            pair = frf_peaks(free.system, 'hub', 'fz', lo, hi, 2, df=1.0, xtol=0.01)
+            s = pair[1][0] - pair[0][0]
+            assert abs(sep - np.hypot(delta, s)) < delta, (peaks, pair, delta)
     assert seps[0] < seps[1]
 
 

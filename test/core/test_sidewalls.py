@@ -80,17 +80,19 @@ def test_laminated_band_contact_is_in_equilibrium_and_conforms_further():
     A band softer in bending (``tire.bending_modulus``): the same laws, a longer patch.
 
     Equilibrium (patch resultant = load = hub preload to 0.1 %) and pressure >= 0 hold for
-    E_b = E / 10 and 3 E as for the isotropic band. A band that bends more easily
-    conforms further to the flat road (Johnson, *Contact Mechanics*, 1985, 5.9: the
-    contact of a beam spreads as its flexural rigidity falls), so the patch grows as E_b
-    falls, and it never reaches the chord of a fully conforming band at its depth,
-    ``2 sqrt(2 a h)``.
+    bands of E_b 60, 20 and 4 MPa (stated, not derived from the default's E: from a band
+    stiffer in bending than any membrane modulus of the calibration down to a belted
+    band's, docs/model.md 7). A band that bends more easily conforms further to the flat
+    road (Johnson, *Contact Mechanics*, 1985, 5.9: the contact of a beam spreads as its
+    flexural rigidity falls), so the patch grows as E_b falls, and it never reaches the
+    chord of a fully conforming band at its depth, ``2 sqrt(2 a h)``. Far stiffer bands
+    bridge the middle of their patch, which one connected patch cannot represent: that
+    state is named (``contact.pull_warning``, test_cli_analysis), not solved.
     """
     W = REAL.contact.static_load
-    E = REAL.tire.youngs_modulus
     lengths = []
-    for ratio in (3.0, 1.0, 0.1):
-        cfg = REAL.with_values({'tire.bending_modulus': ratio * E})
+    for e_b in (60e6, 20e6, 4e6):
+        cfg = REAL.with_values({'tire.bending_modulus': e_b})
         _, c = _structure(cfg.tire, cfg.model, cfg.contact)
         assert c.contact_force[2] == pytest.approx(W, rel=1e-3)
         assert c.preload[2] == pytest.approx(c.contact_force[2], rel=1e-3)
