@@ -860,7 +860,7 @@ def tube_basis_errors(config: ModelConfig, cases=((0.0, False), (105.0, False),
 
 
 def speed_family_errors(family, kmh: float, half_step_kmh: float = 2.5,
-                        fmax_hz: float = 500.0) -> List[dict]:
+                        fmax_hz: float = 500.0, reference=None) -> List[dict]:
     """
     Return the standing tire's basis at a speed against the exact decomposition, by mode.
 
@@ -869,7 +869,9 @@ def speed_family_errors(family, kmh: float, half_step_kmh: float = 2.5,
     (distance to the family's nearest frequency, relative) and ``shift`` (that family
     mode's frequency change over half a speed step either way, the larger, by nearest
     frequency; relative): the speed grid's own error in that mode
-    (``docs/time-domain.md`` 4b).
+    (``docs/time-domain.md`` 4b). ``reference``: another ``SpeedFamily`` to take the
+    reference modes from instead (the same family with every mode kept isolates the
+    basis's truncation from the loss mapping, ``docs/validation.md``).
     """
     from tirecav_core.statespace import ModalStateSpace
     v, half = kmh / 3.6, half_step_kmh / 3.6
@@ -878,7 +880,8 @@ def speed_family_errors(family, kmh: float, half_step_kmh: float = 2.5,
         return lam.imag[lam.imag > 0.0]
     fam = positive(family.at_speed(v).lam)
     moved = [positive(family.at_speed(v + dv).lam) for dv in (-half, half)]
-    exact = positive(ModalStateSpace.from_system(family.form.at_speed(v, prune=False)).lam)
+    exact = positive(reference.at_speed(v).lam if reference is not None else
+                     ModalStateSpace.from_system(family.form.at_speed(v, prune=False)).lam)
     out = []
     for x in exact[exact < 2.0 * np.pi * fmax_hz]:
         j = int(np.argmin(np.abs(fam - x)))
