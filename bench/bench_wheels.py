@@ -175,7 +175,8 @@ def fill_store(store: str, tubes: bool, env: dict) -> dict:
 
 
 def phase(kind: str, n_nodes: int, rate_hz: float, duration_s: float, tubes: bool,
-          env: dict, work: str, wait_ready: bool = False, filled: bool = False) -> dict:
+          env: dict, work: str, wait_ready: bool = False, filled: bool = False,
+          variants_first: bool = False) -> dict:
     """Run the relays or the nodes of one configuration with their clients."""
     from tirecav_ros.demo import stop_process
     wheels = WHEELS[:n_nodes]
@@ -193,6 +194,8 @@ def phase(kind: str, n_nodes: int, rate_hz: float, duration_s: float, tubes: boo
                     '-p', f'variant_cache_dir:={store}', '-p', 'diagnostics_period_s:=0.5']
             if tubes:
                 argv += ['-p', 'controls.secondary_cavities.enabled:=true']
+            if variants_first:
+                argv += ['-p', 'variants_before_subscribing:=true']
         procs[w] = subprocess.Popen(argv, env=env, cwd=REPO, stdout=subprocess.DEVNULL,
                                     stderr=subprocess.DEVNULL)
     outs = {w: os.path.join(work, f'{kind}-{n_nodes}-{rate_hz:g}-{w}.json') for w in wheels}
@@ -246,6 +249,10 @@ def main() -> int:
                         help="fill the nodes' store first with `tirecav variants --controls "
                              'all --up-to-kmh 0` (timed), so the nodes start on every variant '
                              'built; default: an empty store')
+    parser.add_argument('--variants-first', action='store_true',
+                        help='start the nodes with variants_before_subscribing:=true (every '
+                             'variant built, one build per core, before the road '
+                             'subscription exists)')
     parser.add_argument('--json', help='also write the figures to this file')
     if '--relay' in sys.argv:
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -269,7 +276,7 @@ def main() -> int:
             for rate in args.rates:
                 relay = phase('relay', n_nodes, rate, args.duration, args.tubes, env, work)
                 nodes = phase('node', n_nodes, rate, args.duration, args.tubes, env, work,
-                              args.wait_ready, args.filled_store)
+                              args.wait_ready, args.filled_store, args.variants_first)
                 if nodes['fill'] is not None:
                     print(f"store filled first: {nodes['fill']['wall_s']:.1f} s wall, "
                           f"{nodes['fill']['cpu_s']:.1f} CPU s ({nodes['fill']['summary']})")
@@ -285,6 +292,8 @@ def main() -> int:
                       f'x{sum(nc) / max(sum(rc), 1e-9):.2f}); builders '
                       f'{sum(nodes["builder_cpu_s"].values()):.1f} CPU s in all during the '
                       f'stream; answers missing {missing} (relay {rmissing})')
+                print('    road_height matched after [s from start] ' + ', '.join(
+                    f'{w}: {c["matched_s"]:.1f}' for w, c in nodes['clients'].items()))
                 ready = {w: c['ready_s'] for w, c in nodes['clients'].items()}
                 if args.wait_ready:
                     print('    every variant ready after [s from start] ' + ', '.join(

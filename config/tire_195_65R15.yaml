@@ -78,6 +78,7 @@
     qos_depth: 1000  # History depth of the input and output topics
     qos_history: keep_last  # History of the input and output topics: keep_last (qos_depth samples, the oldest overwritten) or keep_all (a full reader holds its reliable writer back)
     variant_cache_dir: ""  # Folder of the on-disk store of built control variants, shared by every node of the same tire (empty: $ROS_HOME/tirecav/variants)
+    variants_before_subscribing: false  # Build every control variant (one build per core) before the road_height subscription exists, instead of in the background while the node streams
     diagnostics_period_s: 1.0  # Period of /diagnostics [s]
     reduction:
       fmax_hz: 1000.0  # Keep state-space modes below this frequency (plus the static correction) [Hz]

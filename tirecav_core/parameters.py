@@ -302,6 +302,9 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
     _p('variant_cache_dir', 'str', '', '-',
        'Folder of the on-disk store of built control variants, shared by every node of '
        'the same tire (empty: $ROS_HOME/tirecav/variants)'),
+    _p('variants_before_subscribing', 'bool', False, '-',
+       'Build every control variant (one build per core) before the road_height '
+       'subscription exists, instead of in the background while the node streams'),
     _p('diagnostics_period_s', 'float', 1.0, 's', 'Period of /diagnostics', high=3600.0,
        **_POS),
     _p('reduction.fmax_hz', 'float', 1000.0, 'Hz',

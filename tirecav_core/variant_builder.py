@@ -2,13 +2,15 @@
 The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder='process'``).
 
 ``python -m tirecav_core.variant_builder`` reads JSON lines on standard input: first
-``{"config": values, "case": case, "store": root, "basis_min_states": n}``, then any
-number of ``{"keys": [key, ...]}`` (or ``{"first": [key, ...]}``: those before
-everything queued); it builds each key into the store and answers ``{"done": key}`` or
-``{"error": key, "message": text}`` on standard output, one line each, in the order it
-finishes them, on :data:`WORKERS` threads. It runs only on idle CPU (SCHED_IDLE, nice
-19), and the builds of one store share :data:`~tirecav_core.variants.BUILD_SLOTS` slots
-(one per core) across processes (:meth:`VariantStore.build_turn`). A key that another
+``{"config": values, "case": case, "store": root, "slots": n, "basis_min_states": n}``,
+then any number of ``{"keys": [key, ...]}`` (or ``{"first": [key, ...]}``: those before
+everything queued; ``{"slots": n}``: the store's build slots it may take from now on,
+:attr:`~tirecav_core.variants.VariantStore.slots`); it builds each key into the store
+and answers ``{"done": key}`` or ``{"error": key, "message": text}`` on standard output,
+one line each, in the order it finishes them, on :data:`WORKERS` threads. It runs only
+on idle CPU (SCHED_IDLE, nice 19), and the builds of one store share its slots
+(:data:`~tirecav_core.variants.BUILD_SLOTS` while a stream runs, one per core before)
+across processes (:meth:`VariantStore.build_turn`). A key that another
 process is building (its store lock is taken) is put back at the end of the queue; the
 last keys are waited for. It ends when its standard input closes (the factory closed,
 or the process that started it ended).
@@ -25,8 +27,8 @@ import threading
 from typing import Deque
 
 from tirecav_core.parameters import ModelConfig
-from tirecav_core.variants import (BASIS_MIN_STATES, VariantFactory, VariantKey,
-                                   VariantStore)
+from tirecav_core.variants import (BASIS_MIN_STATES, BUILD_SLOTS, VariantFactory,
+                                   VariantKey, VariantStore)
 
 #: Threads that build at once. One: the builders of the other wheels of a car take the
 #: other build slots of the store (``variants.BUILD_SLOTS``). Which way a grid variant is
@@ -51,7 +53,8 @@ def main() -> int:
         return 0
     init = json.loads(first)
     factory = VariantFactory(ModelConfig.from_params(init['config']), init['case'],
-                             store=VariantStore(init['store']),
+                             store=VariantStore(init['store'],
+                                                init.get('slots', BUILD_SLOTS)),
                              basis_min_states=init.get('basis_min_states',
                                                        BASIS_MIN_STATES))
     queue: Deque[VariantKey] = deque()
@@ -62,6 +65,9 @@ def main() -> int:
         for line in stdin:
             try:
                 message = json.loads(line)
+                if 'slots' in message:
+                    factory.store.slots = max(1, int(message['slots']))
+                    continue
                 first = 'first' in message
                 keys = [VariantKey.from_json(k) for k in message['first' if first else 'keys']]
             except (ValueError, KeyError, TypeError):

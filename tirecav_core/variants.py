@@ -262,10 +262,14 @@ class VariantStore:
     ----------
     root : str
         Folder of the store (created when missing).
+    slots : int
+        Builds this process takes part in at once, across processes (:meth:`build_turn`;
+        default :data:`BUILD_SLOTS`, more only while no stream runs on the machine).
 
     """
 
-    def __init__(self, root: str) -> None:
+    def __init__(self, root: str, slots: int = BUILD_SLOTS) -> None:
+        self.slots = max(1, int(slots))
         self.root = os.path.abspath(root)
         try:
             os.makedirs(self.root, exist_ok=True)
@@ -328,8 +332,8 @@ class VariantStore:
                 shutil.rmtree(tmp, ignore_errors=True)
 
     def build_turn(self) -> '_FileLock':
-        """Return one of the store's :data:`BUILD_SLOTS` building slots, taken (all processes)."""
-        paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(BUILD_SLOTS)]
+        """Return one of the store's :attr:`slots` building slots, taken (all processes)."""
+        paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(self.slots)]
         for path in paths:
             lock = _FileLock(path)
             if lock.acquire(False):
@@ -715,6 +719,21 @@ class VariantFactory:
         with self._lock:
             return sum(1 for f in self._futures.values() if not f.done())
 
+    def set_build_slots(self, slots: int) -> None:
+        """
+        Take part in ``slots`` of the store's builds at once, here and in the builder.
+
+        :data:`BUILD_SLOTS` while a stream runs; one per core while nothing else runs
+        on the machine (a node that builds before it subscribes, ``docs/node.md``).
+        """
+        if self.store is None:
+            return
+        self.store.slots = max(1, int(slots))
+        with self._lock:
+            process = self._process
+        if process is not None:
+            process.set_slots(self.store.slots)
+
     def wait_ready(self, timeout: Optional[float] = None) -> bool:
         """Wait until every requested variant is built or failed; return whether in time."""
         import concurrent.futures
@@ -965,7 +984,7 @@ class _BuilderProcess:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, env=env,
             text=True, bufsize=1, close_fds=True)
         self._write({'config': _jsonable(factory.config.values), 'case': factory.case,
-                     'store': factory.store.root,
+                     'store': factory.store.root, 'slots': factory.store.slots,
                      'basis_min_states': factory.basis_min_states})
         self._listener = threading.Thread(target=self._listen, daemon=True,
                                           name='tirecav-variants-listener')
@@ -982,6 +1001,9 @@ class _BuilderProcess:
                 self._proc.stdin.flush()
             except (BrokenPipeError, OSError, ValueError):
                 pass            # the listener reports the process's end
+
+    def set_slots(self, slots: int) -> None:
+        self._write({'slots': int(slots)})
 
     def submit(self, keys: List[VariantKey], first: bool = False) -> None:
         if not keys:

@@ -43,6 +43,7 @@ from __future__ import annotations
 from concurrent.futures import Future
 import gc
 import math
+import os
 import sys
 import threading
 import time
@@ -63,7 +64,7 @@ from sensor_msgs.msg import JointState
 from tirecav_core.errors import InputError, ParameterError, TirecavError
 from tirecav_core.parameters import ModelConfig, NODE_NAME, REGISTRY, spec
 from tirecav_core.status import REJECTED as REJECTED_STATUSES, Status
-from tirecav_core.variants import default_store_root, VariantFactory, VariantStore
+from tirecav_core.variants import BUILD_SLOTS, default_store_root, VariantFactory, VariantStore
 from tirecav_ros import conversions
 from tirecav_ros.input_statistics import InputStatistics
 from tirecav_ros.node_diagnostics import DiagnosticsWindow, Snapshot
@@ -156,6 +157,11 @@ class SpindleLoadsNode(Node):
                               factory=self._factory)
         self.build_time_s = time.perf_counter() - started
         self._warn_if_the_road_pulls(config)
+        #: Seconds spent building every variant before subscribing
+        #: (``variants_before_subscribing``); 0 when they are left to the background.
+        self.variants_wait_s = 0.0
+        if values['variants_before_subscribing'] and self._factory.pending():
+            self.variants_wait_s = self._build_before_subscribing(store)
         # Everything else is built by the builder process: the assembly caches go.
         from tirecav_core.model import clear_build_caches
         clear_build_caches()
@@ -217,6 +223,34 @@ class SpindleLoadsNode(Node):
             f'model ready in {self.build_time_s:.2f} s; controls '
             f'{self._controls_text()}; preload fz {self._preload[2]:.1f} N; '
             f'{pending} variants building in the background (store {store.root}){hint}')
+
+    def _build_before_subscribing(self, store: VariantStore) -> float:
+        """
+        Build every pending variant before the road subscription exists; return the time.
+
+        Nothing streams to this node yet, so its builder takes one build per core
+        (``VariantFactory.set_build_slots``) instead of the one slot that keeps a running
+        stream whole (``variants.BUILD_SLOTS``), and goes back to it before the topics
+        are created. Progress is logged every 5 s; a variant that fails is reported by
+        the diagnostics as in the background case.
+        """
+        started = time.perf_counter()
+        total = self._factory.pending()
+        self.get_logger().info(
+            f'building {total} control variants before subscribing to road_height '
+            f'(variants_before_subscribing; store {store.root})')
+        self._factory.set_build_slots(os.cpu_count() or 1)
+        try:
+            while not self._factory.wait_ready(5.0):
+                done = total - self._factory.pending()
+                self.get_logger().info(f'variants before subscribing: {done} of {total} '
+                                       f'built ({time.perf_counter() - started:.0f} s)')
+        finally:
+            self._factory.set_build_slots(BUILD_SLOTS)
+        elapsed = time.perf_counter() - started
+        self.get_logger().info(f'variants before subscribing: all {total} built in '
+                               f'{elapsed:.1f} s')
+        return elapsed
 
     def _warn_if_the_road_pulls(self, config: ModelConfig) -> None:
         """Log a warning when the static contact has a negative pressure (not unilateral)."""

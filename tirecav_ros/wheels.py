@@ -135,3 +135,19 @@ def node_parameters(path: str, node_fqn: str) -> Dict[str, Any]:
         raise ParameterError('--config', f'{path}: no section matches node {node_fqn} '
                              f'(sections: {keys}; /**/{NODE_NAME} matches every wheel)')
     return flat
+
+
+def launch_parameters(path: str, wheel: str, variants_first: bool = True) -> Dict[str, Any]:
+    """
+    Return the parameters the launch file gives the node of ``wheel``.
+
+    Its sections of the file at ``path`` (:func:`node_parameters`), its wheel's
+    (:func:`wheel_parameters`), and ``variants_before_subscribing`` (the launch argument
+    of that name, true by default): four nodes started together on one machine build
+    every control variant before they subscribe, because once their four streams run,
+    the builders, which take only idle CPU, get next to none (docs/node.md, start-up).
+    """
+    params = node_parameters(path, f'/{wheel}/{NODE_NAME}')
+    params.update(wheel_parameters(wheel))
+    params['variants_before_subscribing'] = bool(variants_first)
+    return params

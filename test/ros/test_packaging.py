@@ -159,6 +159,34 @@ def test_launch_parameters_match_each_wheel_as_rcl_does(tmp_path):
         node_parameters(str(only), '/fl/spindle_loads')
 
 
+def test_launch_file_builds_every_variant_before_the_wheels_subscribe():
+    """
+    The launch file's wheels: the file's sections, the wheel's values, variants first.
+
+    ``launch_parameters`` is what the launch file passes each Node (it calls it with its
+    ``variants_before_subscribing`` argument, default true, docs/node.md start-up).
+    """
+    from tirecav_ros.wheels import launch_parameters
+    fr = launch_parameters(CONFIG, 'fr')
+    assert fr['tire.width'] == 0.195 and fr['frame_id'] == 'fr_wheel_hub'
+    assert fr['output.wheel_side'] == 'right' and fr['wheel_joint'] == 'fr_wheel_joint'
+    assert fr['variants_before_subscribing'] is True
+    assert launch_parameters(CONFIG, 'fl', False)['variants_before_subscribing'] is False
+    tree = _launch_tree()
+    declared = [ast.literal_eval(n.args[0]) for n in ast.walk(tree)
+                if isinstance(n, ast.Call) and getattr(n.func, 'id', '') ==
+                'DeclareLaunchArgument']
+    assert declared == ['params_file', 'variants_before_subscribing']
+    defaults = [ast.literal_eval(k.value) for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, 'id', '') == 'DeclareLaunchArgument'
+                for k in n.keywords if k.arg == 'default_value' and
+                isinstance(k.value, ast.Constant)]
+    assert defaults == ['true']
+    calls = {n.func.attr for n in ast.walk(tree) if isinstance(n, ast.Call)
+             and isinstance(n.func, ast.Attribute)}
+    assert 'launch_parameters' in calls
+
+
 @pytest.mark.dds
 def test_installed_executable_runs_like_ros2_run(install, ros, monkeypatch, tmp_path,
                                                  small_params):

@@ -101,6 +101,35 @@ def test_no_sample_lost_from_the_match_while_the_variants_build(
 
 
 @pytest.mark.dds
+def test_variants_before_subscribing_are_ready_at_the_match(ros, start_process):
+    """
+    ``variants_before_subscribing``: the road subscription appears once every variant is.
+
+    The coarse mode set with the tubes on, a 90 degree grid, an empty store: the client
+    waits for the match only, as always; by then nothing is building (every status of
+    the stream says ``variants_building`` false, with nothing missing), the log says how
+    many were built before the subscription, and the stream is answered whole.
+    """
+    proc = start_process(node_argv(*small_overrides(), '-p', 'diagnostics_period_s:=0.25',
+                                   '-p', 'controls.secondary_cavities.enabled:=true',
+                                   '-p', 'variants_before_subscribing:=true'))
+    client = PacedClient(ros)
+    client.wait_matched()
+    rate_hz, n = 1000.0, 2000
+    stamps, heights = road(n, rate_hz)
+    client.stream(rate_hz, stamps, heights)
+    client.wait_answers(n)
+    assert client.received == stamps
+    values = final_status(ros, '/spindle_loads', n)
+    assert values['missing_samples'] == '0' and values['variants_failed'] == '0'
+    during = statuses(ros, '/spindle_loads')
+    assert during and all(v['variants_building'] == 'false' for v in during), during
+    log = proc.log()
+    assert 'control variants before subscribing to road_height' in log
+    assert 'variants before subscribing: all' in log
+
+
+@pytest.mark.dds
 def test_keep_all_takes_a_source_faster_than_real_time_without_loss(ros, start_process):
     """
     RELIABLE + KEEP_ALL: 20000 samples published as fast as possible, all answered.
@@ -182,34 +211,30 @@ WHEELS = ('fl', 'fr', 'rl', 'rr')
 
 
 @pytest.mark.dds
-def test_four_wheels_lose_nothing_for_a_minute_while_they_build(ros, start_process):
+def test_four_wheels_lose_nothing_for_a_minute_with_every_variant_ready(ros, start_process):
     """
     The launch file's four nodes started together, each fed 1 kHz from its match, 60 s.
 
     Started as the launch file starts them (namespace per wheel, the default file, its
-    wheel side and joint, one /joint_states) on one empty variant store (left- and
-    right-hand wheels share one scope), so that their builder processes fill the
-    rotating-tube grids during the whole stream. Every wheel answers all of its 60000
-    samples in order, none counted missing, no variant failed. How long the grids take
-    is measured by bench/bench_wheels.py, not asserted here.
+    wheel side and joint, one /joint_states, ``variants_before_subscribing`` true:
+    ``wheels.launch_parameters``) on one empty variant store (left- and right-hand wheels
+    share one scope). Every wheel answers all of its 60000 samples in order, none counted
+    missing, and has every control variant from its match on: no status of the stream
+    says a variant is building or failed. How long the start takes is measured by
+    bench/bench_wheels.py --variants-first, not asserted here.
 
-    The losses are judged against a baseline in the same run: four bare rclpy relays
+    A loss is judged against a baseline in the same run: four bare rclpy relays
     (bench_wheels.py --relay: one answer per sample, no physics, the same QoS) fed the
-    same way. If the machine cannot carry even those, the claim cannot be judged on it,
-    and that is known in 10 s, before the nodes start; if the nodes lose where the relays
-    did not, the relays are fed once more with the nodes stopped (the machine's load may
-    have changed), and losses they do not share are the nodes' own.
+    same way once the nodes are stopped. If the machine cannot carry even those, the
+    claim cannot be judged on it; losses the relays do not share are the nodes' own.
     """
-    relay_lost = _relay_losses(ros, start_process, 1000.0, 10.0)
-    if relay_lost:
-        pytest.skip(f'this machine cannot carry four bare rclpy relays at 1 kHz (they lost '
-                    f'{relay_lost}): not judged here (bench/bench_wheels.py measures both)')
     nodes = []
     for wheel in WHEELS:
         side = 'left' if wheel.endswith('l') else 'right'
         nodes.append(start_process(node_argv('-r', f'__ns:=/{wheel}', '--params-file', CONFIG,
                                              '-p', f'output.wheel_side:={side}',
                                              '-p', f'wheel_joint:={wheel}_wheel_joint',
+                                             '-p', 'variants_before_subscribing:=true',
                                              '-r', 'joint_states:=/joint_states'), name=wheel))
     seconds, rate_hz = 60.0, 1000.0
     n = int(seconds * rate_hz)
@@ -248,7 +273,8 @@ def test_four_wheels_lose_nothing_for_a_minute_while_they_build(ros, start_proce
         values = final_status(ros, f'/{wheel}/spindle_loads', n)
         assert values['missing_samples'] == '0', (wheel, values['last_missing'])
         assert values['variants_failed'] == '0', (wheel, values.get('last_variant_failure'))
-        print(f'/{wheel}: {values["variants_pending"]} variants still building at the end')
+        during = statuses(ros, f'/{wheel}/spindle_loads')
+        assert during and all(v['variants_building'] == 'false' for v in during), wheel
 
 
 def _relay_losses(ros, start_process, rate_hz, seconds, tag='before'):
