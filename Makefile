@@ -44,7 +44,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	@mkdir -p $(ROS_HOME)
-	$(ISOLATE) $(PY) -m pytest -q test
+	$(ISOLATE) $(PY) -m pytest -q --durations=15 test
 
 lint: $(STAMP)
 	$(PY) -m pytest -q test/test_flake8.py test/test_pep257.py

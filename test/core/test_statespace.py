@@ -53,16 +53,13 @@ def rel_error(H, H_ref):
     """
     Largest error relative to the response scale of its channel group.
 
-    The scale of an (output, input) pair is the largest |H_ref| over the band and over
-    the outputs of its group (forces fx fy fz, moments mx my mz) for that input, so that
-    structurally zero channels (e.g. fy of a symmetric tire) are judged against the
-    forces they sit next to, not against their own rounding.
+    ``validation.group_error``: the scale of an (output, input) pair is the largest
+    |H_ref| over the band and over the outputs of its group (forces fx fy fz, moments
+    mx my mz) for that input, so that structurally zero channels (e.g. fy of a symmetric
+    tire) are judged against the forces they sit next to, not against their own rounding.
     """
-    sc = np.abs(H_ref).max(axis=0)
-    group = np.zeros_like(sc)
-    group[:3] = sc[:3].max(axis=0)
-    group[3:] = sc[3:].max(axis=0)
-    return float(np.max(np.abs(H - H_ref).max(axis=0) / group))
+    from tirecav_core.validation import group_error
+    return group_error(H, H_ref)
 
 
 def db_deg(H, H_ref, floor=1e-6):
