@@ -1,4 +1,5 @@
-# The real 195/65 R15 tire: seed Table 2.1 geometry with pressurised sidewalls, inflation
+# The real 195/65 R15 tire: seed Table 2.1 geometry, a band stiffer in its plane than in
+# bending (E 40 MPa, E_b 5 MPa: a belt under a tread), pressurised sidewalls, inflation
 # prestress, the gas state of the inflated cavity, boundary-layer losses and a contact
 # patch set by the load over a 150 mm tread (docs/model.md 7-9; calibration in
 # docs/validation.md). The default of the node, the CLI and `make demo`. A ROS 2
@@ -14,15 +15,15 @@
       rim_radius: 0.191  # Rim radius b (inner cavity wall) [m]
       thickness: 0.015  # Shell thickness h [m]
       spindle_offset: 0.05  # Axial distance d from the inboard bead to the spindle point [m]
-      youngs_modulus: 30000000.0  # Shell Young's modulus E [Pa]
-      bending_modulus: 0.0  # Bending modulus E_b of the band, D = E_b h^3 / (12 (1 - nu^2)): a belted band is far softer in bending than in its plane (0: E, the isotropic shell) [Pa]
+      youngs_modulus: 40000000.0  # Shell Young's modulus E [Pa]
+      bending_modulus: 5000000.0  # Bending modulus E_b of the band, D = E_b h^3 / (12 (1 - nu^2)): a belted band is far softer in bending than in its plane (0: E, the isotropic shell) [Pa]
       density: 1350.0  # Shell density [kg/m^3]
       loss_factor: 0.03  # Structural loss factor eta (E(1+i eta))
       poisson_ratio: 0.4  # Poisson ratio nu
       inflation_pressure: 220000.0  # Inflation (gauge) pressure: band prestress, sidewall stiffness, gas density [Pa]
       sidewall:
         model: membrane  # Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised sidewalls as a foundation, band edges free to move)
-        bulge: 0.04  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
+        bulge: 0.0375  # Axial bulge of each sidewall arc beyond the bead-to-belt chord [m]
         radial_stiffness: 100000.0  # Material radial stiffness of both sidewalls per unit circumference [N/m^2]
         tangential_stiffness: 20000.0  # Material tangential stiffness of both sidewalls per unit circumference [N/m^2]
     cavity:

@@ -162,9 +162,9 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
     _p('tire.thickness', 'float', 0.015, 'm', 'Shell thickness h', high=0.5, **_POS),
     _p('tire.spindle_offset', 'float', 0.05, 'm',
        'Axial distance d from the inboard bead to the spindle point', low=0.0, high=2.0),
-    _p('tire.youngs_modulus', 'float', 30.0e6, 'Pa', "Shell Young's modulus E",
+    _p('tire.youngs_modulus', 'float', 40.0e6, 'Pa', "Shell Young's modulus E",
        high=1e12, **_POS),
-    _p('tire.bending_modulus', 'float', 0.0, 'Pa',
+    _p('tire.bending_modulus', 'float', 5.0e6, 'Pa',
        'Bending modulus E_b of the band, D = E_b h^3 / (12 (1 - nu^2)): a belted band is '
        'far softer in bending than in its plane (0: E, the isotropic shell)', low=0.0,
        high=1e12),
@@ -181,7 +181,7 @@ REGISTRY: Mapping[str, ParameterSpec] = MappingProxyType({s.name: s for s in [
        'Sidewalls: none (band pinned at the beads, the seed) or membrane (pressurised '
        'sidewalls as a foundation, band edges free to move)',
        choices=('none', 'membrane')),
-    _p('tire.sidewall.bulge', 'float', 0.04, 'm',
+    _p('tire.sidewall.bulge', 'float', 0.0375, 'm',
        'Axial bulge of each sidewall arc beyond the bead-to-belt chord', high=0.5, **_POS),
     _p('tire.sidewall.radial_stiffness', 'float', 1.0e5, 'N/m^2',
        'Material radial stiffness of both sidewalls per unit circumference', low=0.0,
@@ -511,14 +511,14 @@ class TireParameters:
     rim_radius: float = 0.191
     thickness: float = 0.015
     spindle_offset: float = 0.05
-    youngs_modulus: float = 30.0e6
-    bending_modulus: float = 0.0
+    youngs_modulus: float = 40.0e6
+    bending_modulus: float = 5.0e6
     density: float = 1350.0
     loss_factor: float = 0.03
     poisson_ratio: float = 0.4
     inflation_pressure: float = 2.2e5
     sidewall_model: str = field(default='membrane', metadata={'name': 'tire.sidewall.model'})
-    sidewall_bulge: float = field(default=0.04, metadata={'name': 'tire.sidewall.bulge'})
+    sidewall_bulge: float = field(default=0.0375, metadata={'name': 'tire.sidewall.bulge'})
     sidewall_radial_stiffness: float = field(
         default=1.0e5, metadata={'name': 'tire.sidewall.radial_stiffness'})
     sidewall_tangential_stiffness: float = field(

@@ -859,6 +859,28 @@ def tube_basis_errors(config: ModelConfig, cases=((0.0, False), (105.0, False),
     return out
 
 
+def speed_family_response_errors(family, kmh: float, half_step_kmh: float = 2.5,
+                                 freq_hz: NDArray = None) -> Dict[str, float]:
+    """
+    Return the standing tire's basis at a speed against the exact decomposition, on the FRF.
+
+    ``family``: a ``rolling.SpeedFamily``. Over ``freq_hz`` (default 10-500 Hz, 0.5 Hz),
+    every input and output, as shares of the channel-group scale (:func:`group_error`):
+    ``family_vs_exact``, the family at ``kmh`` against the exact (complete)
+    decomposition of the system assembled there; ``half_step_down`` and ``half_step_up``,
+    the family at ``kmh`` -+ ``half_step_kmh`` against itself at ``kmh``: the speed
+    grid's own error in the response (``docs/time-domain.md`` 4b).
+    """
+    from tirecav_core.statespace import ModalStateSpace
+    f = np.arange(10.0, 500.0, 0.5) if freq_hz is None else np.asarray(freq_hz, float)
+    v, half = kmh / 3.6, half_step_kmh / 3.6
+    H = family.at_speed(v).frf(f)
+    exact = ModalStateSpace.from_system(family.form.at_speed(v, prune=False)).frf(f)
+    return {'speed_kmh': float(kmh), 'family_vs_exact': group_error(H, exact),
+            'half_step_down': group_error(family.at_speed(v - half).frf(f), H),
+            'half_step_up': group_error(family.at_speed(v + half).frf(f), H)}
+
+
 def speed_family_errors(family, kmh: float, half_step_kmh: float = 2.5,
                         fmax_hz: float = 500.0, reference=None) -> List[dict]:
     """

@@ -32,9 +32,10 @@ def test_seed_table_2_1_is_the_seed_preset():
     with open(path) as f:
         table = yaml.safe_load(f)
     # Table 2.1 gives neither sidewalls nor a tread width: the seed's band is pinned and
-    # its patch spans the whole band (tread_width 0); its shell is isotropic (E_b = E)
+    # its patch spans the whole band (tread_width 0); its shell is isotropic (E_b = E);
+    # the sidewall values the preset states are inert with pinned edges
     assert TireParameters(**table, sidewall_model='none', tread_width=0.0,
-                          bending_modulus=0.0) == SEED.tire
+                          bending_modulus=0.0, sidewall_bulge=0.04) == SEED.tire
 
 
 def test_overrides_have_yaml_types():

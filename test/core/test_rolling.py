@@ -228,10 +228,10 @@ def test_real_tire_cavity_pair_is_the_free_pair_opened_by_the_patch(real_80):
 
     Rigid walls put the p = 1 pair at f_c -+ f_rot exactly
     (``test_rigid_wall_annulus_splits_by_p_times_rotation``). The band's modes pull the
-    coupled pair (they lift the free tire's cavity peak 16 Hz above the rigid-wall f_010)
+    coupled pair (they lift the free tire's cavity peak 18 Hz above the rigid-wall f_010)
     and, turning, pull its two members apart further: the free, axisymmetric tire turning
     at the loaded tire's spin gives that pair, ``s`` (an independent computation, no patch;
-    23.3 Hz at 80 km/h against 2 f_rot = 22.6 Hz on the default). The patch adds the
+    24.3 Hz at 80 km/h against 2 f_rot = 22.6 Hz on the default). The patch adds the
     standing split ``Delta`` of the pair (``validation.cavity_split``: vertical minus
     fore-aft at rest), which the turning gas couples with ``s`` as two standing modes Delta
     apart coupled by a gyroscopic term s / 2: ``sqrt(Delta^2 + s^2)``. Bound: the patch's
@@ -407,26 +407,28 @@ def test_speed_family_at_standstill_is_the_undamped_basis(real_family):
     np.testing.assert_allclose(a.frf(f), Hb, rtol=0, atol=1e-10 * np.max(np.abs(Hb)))
 
 
-def test_speed_family_frequencies_within_the_speed_grid_s_own_error(real_family):
+def test_speed_family_response_within_the_speed_grid_s_own_error(real_family):
     """
-    The standing tire's basis at 130 km/h errs less, mode by mode, than the speed grid.
+    The standing tire's basis at 130 km/h: its response errs less than the speed grid's.
 
-    Reference: the exact (complete) decomposition of the system assembled at the speed.
-    Bound for each mode below 500 Hz: the frequency change of that mode over half a step
-    of the speed grid it serves (``reduction.speed_step_kmh`` / 2 = 2.5 km/h either way,
-    the family's own frequencies at 127.5 and 132.5 km/h; nearest-frequency matching,
-    which can only make the bound smaller): a node on the grid is that far off anyway
-    (docs/time-domain.md 7a). The p = 1 cavity pair moves 0.37 Hz over half a step
-    (1.5e-3 of 237 Hz); a mode of circumferential order n, n times as far. Measured
-    (2026-12-18): at most 0.72 of its bound at 130 km/h, 0.29 at 80 km/h (the error grows
-    with the speed); the largest error 1.3e-3 of the mode's frequency, near 477 Hz.
+    Reference: the FRF (10-500 Hz, every input and output, the channel-group scale) of
+    the exact (complete) decomposition of the system assembled at the speed. Bound: the
+    family's own FRF change over half a step of the speed grid it serves
+    (``reduction.speed_step_kmh`` / 2 = 2.5 km/h), the smaller of the two directions: a
+    node on the grid is that far off anyway (docs/time-domain.md 7a). The response, not
+    each mode: the family's modes near 400-500 Hz lie closer together than their own
+    half-power bandwidths (0.16 Hz apart, 19 Hz wide at 416 Hz on the laminated band),
+    where single eigenvalues move at first order with the loss factors' viscous mapping
+    while their summed response does not (docs/validation.md, the band's bending).
+    Measured (2026-12-18, 130 km/h): 0.065 against 0.279 on the default (the laminated
+    band), 0.036 against 0.539 on the isotropic band. Mode by mode the isotropic band's
+    stays within 0.72 of each mode's shift, the laminated band's does not above 380 Hz
+    (``validation.speed_family_errors``, reported, not asserted).
     """
-    from tirecav_core.validation import speed_family_errors
+    from tirecav_core.validation import speed_family_response_errors
     _, family = real_family
-    modes = speed_family_errors(family, 130.0, half_step_kmh=2.5)
-    assert len(modes) > 100
-    for m in modes:
-        assert m['error'] < m['shift'], m
+    e = speed_family_response_errors(family, 130.0, half_step_kmh=2.5)
+    assert e['family_vs_exact'] < min(e['half_step_down'], e['half_step_up']), e
 
 
 def test_speed_grid_points_and_the_configured_speed():
