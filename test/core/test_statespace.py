@@ -619,15 +619,16 @@ def test_undamped_basis_of_the_real_tire_with_tubes_against_the_exact_decomposit
     """
     The real tire's tube grid in the undamped-mode basis against the exact decomposition.
 
-    The tubes at 0 deg (the mirror-symmetric case) and 15 deg (a general angle, neither
-    its own mirror image nor the other's), acoustic damping off and on there (105 deg,
-    another general angle, measured 3.3e-7 against 9.5e-7, is left to the measurement:
-    each case costs an exact decomposition of 1144 coordinates). Bound of the FRF
+    The tubes at 0 deg (the mirror-symmetric case) without the acoustic damping and at
+    15 deg (a general angle, neither its own mirror image nor the other's) with it, the
+    case of the largest error measured (15 deg without the damping and 105 deg are left to
+    the measurement, ``validation.tube_basis_errors``, docs/validation.md command (14):
+    each case costs an exact decomposition of 1360 coordinates). Bound of the FRF
     over 10-500 Hz: the summed remainder of the residualized modes
     (``validation.residualized_remainder``, the dynamics the basis leaves out, to first
     order), its largest share of the channel-group scale over the band; measured (2026-12-18)
-    errors 3.3e-7 to 8.8e-7 against bounds of 9.5e-7 to 1.3e-6 (the E 40 MPa, E_b 5 MPa
-    laminated band of docs/validation.md: 2.3e-7 to 1.04e-6 against 1.2e-6 to 1.4e-6).
+    on the default, the laminated band: errors 2.3e-7 to 1.04e-6 against bounds of 1.2e-6
+    to 1.4e-6 (the isotropic band: 3.3e-7 to 8.8e-7 against 9.5e-7 to 1.3e-6).
     The bound is a norm, not channel by channel: the band's loss couples the
     residualized modes to the kept ones (second order in the loss factors) and moves
     some of the error into channels whose own remainder is small. The factory's
@@ -638,7 +639,7 @@ def test_undamped_basis_of_the_real_tire_with_tubes_against_the_exact_decomposit
     """
     from tirecav_core.parameters import ModelConfig
     from tirecav_core.validation import tube_basis_errors
-    cases = [(0.0, False), (15.0, False), (15.0, True)]
+    cases = [(0.0, False), (15.0, True)]
     for case in tube_basis_errors(ModelConfig.default(), cases=cases, freq_hz=BAND):
         key = (case['angle_deg'], case['damping'])
         assert case['coordinates'] > 1000          # the two families coupled by the tubes
