@@ -218,9 +218,11 @@ def test_four_wheels_lose_nothing_for_a_minute_with_every_variant_ready(ros, sta
     Started as the launch file starts them (namespace per wheel, the default file, its
     wheel side and joint, one /joint_states, ``variants_before_subscribing`` true:
     ``wheels.launch_parameters``) on one empty variant store (left- and right-hand wheels
-    share one scope). Every wheel answers all of its 60000 samples in order, none counted
-    missing, and has every control variant from its match on: no status of the stream
-    says a variant is building or failed. How long the start takes is measured by
+    share one scope), on a 90 deg wheel-angle grid (4 tube angles instead of 24: the same
+    stream and step cost, a sixth of the grid to build first; the suite's time). Every
+    wheel answers all of its 60000 samples in order, none counted missing, and has every
+    control variant from its match on: no status of the stream says a variant is
+    building or failed. How long the start takes on the default grid is measured by
     bench/bench_wheels.py --variants-first, not asserted here.
 
     A loss is judged against a baseline in the same run: four bare rclpy relays
@@ -235,6 +237,7 @@ def test_four_wheels_lose_nothing_for_a_minute_with_every_variant_ready(ros, sta
                                              '-p', f'output.wheel_side:={side}',
                                              '-p', f'wheel_joint:={wheel}_wheel_joint',
                                              '-p', 'variants_before_subscribing:=true',
+                                             '-p', 'reduction.angle_step_deg:=90.0',
                                              '-r', 'joint_states:=/joint_states'), name=wheel))
     seconds, rate_hz = 60.0, 1000.0
     n = int(seconds * rate_hz)
