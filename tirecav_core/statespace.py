@@ -174,6 +174,36 @@ def _times_real(Z: NDArray, R: NDArray) -> NDArray:
     return Z.real @ R + 1j * (Z.imag @ R)
 
 
+def _to_physical(basis: UndampedBasis, V: NDArray, W: NDArray,
+                 mode_cluster: NDArray) -> Tuple[NDArray, NDArray]:
+    """
+    Return the modes ``V, W`` of the basis's state as modes of the physical state.
+
+    ``V = [Vz top + X bottom; Vk bottom]`` and ``W = [W_z Lk, W_v Lk]``, cluster by
+    cluster: the modes of one cluster (``mode_cluster``, per column of V) have nonzero
+    basis coordinates only in that cluster's rows, so each product is taken over them
+    alone (the same sums less their zero terms; on the tire with tubes, whose largest
+    cluster holds half of the kept modes, about half the work of the whole products).
+    """
+    nk = basis.Vk.shape[1]
+    n = basis.Vk.shape[0]
+    m = V.shape[1]
+    Vz = basis.Vk if basis.Vz is None else basis.Vz
+    V_out = np.empty((2 * n, m), dtype=complex)
+    W_out = np.empty((m, 2 * n), dtype=complex)
+    order = np.argsort(mode_cluster, kind='stable')
+    bounds = np.flatnonzero(np.diff(mode_cluster[order])) + 1
+    for J in np.split(order, bounds):
+        c = basis.clusters[mode_cluster[J[0]]]
+        top, bottom = V[np.ix_(c, J)], V[np.ix_(c + nk, J)]
+        V_out[:n, J] = _real_times(Vz[:, c], top) + _real_times(basis.X[:, c], bottom)
+        V_out[n:, J] = _real_times(basis.Vk[:, c], bottom)
+        Lk = basis.Lk[c]
+        W_out[J, :n] = _times_real(W[np.ix_(J, c)], Lk)
+        W_out[J, n:] = _times_real(W[np.ix_(J, c + nk)], Lk)
+    return V_out, W_out
+
+
 def undamped_basis(system: AssembledSystem, fmax_hz: float,
                    band_rtol: float = BAND_RTOL) -> UndampedBasis:
     """
@@ -645,8 +675,10 @@ class ModalStateSpace:
             V_bal = np.zeros((2 * nk, 2 * nk), dtype=complex)
             W_bal = np.zeros((2 * nk, 2 * nk), dtype=complex)
             scale = np.ones(2 * nk)
-            for c in basis.clusters:
+            cluster_of = np.empty(2 * nk, dtype=np.int64)      # the cluster of a state slot
+            for label, c in enumerate(basis.clusters):
                 ii = np.concatenate([c, c + nk])
+                cluster_of[ii] = label
                 lam_c, V_c, W_c, s_c = _decompose(A[np.ix_(ii, ii)])
                 lam_all[ii] = lam_c
                 V_bal[np.ix_(ii, ii)] = V_c * s_c[:, None]
@@ -668,13 +700,7 @@ class ModalStateSpace:
         b = W @ Bs
         c = Cs @ V
         if basis is not None:
-            nk = basis.Vk.shape[1]
-            top, bottom = V[:nk], V[nk:]
-            Vz = basis.Vk if basis.Vz is None else basis.Vz
-            V = np.vstack([_real_times(Vz, top) + _real_times(basis.X, bottom),
-                           _real_times(basis.Vk, bottom)])
-            W = np.hstack([_times_real(W[:, :nk], basis.Lk),
-                           _times_real(W[:, nk:], basis.Lk)])
+            V, W = _to_physical(basis, V, W, cluster_of[idx])
         # A real eigenvalue has a real eigenvector; drop the rounding residue of inv().
         lam = np.where(real, lam.real, lam)
         V[:, real] = V[:, real].real
