@@ -279,12 +279,12 @@ class Simulator:
         first = [factory.key(combos[0])] if all_combinations else []
         now = first + [factory.key(c) for c in combos if not factory.dependent(c)]
         # angle by angle, so that the combinations that differ only in their loss factors
-        # share one undamped decomposition (assembly._undamped_modes), and in an order
-        # where the second half of the grid is reflections of the first (mirror_partners)
-        grids = [VariantKey.of(c, j) for j in _grid_order(self.n_angles)
+        # share one undamped decomposition (assembly._undamped_modes), and the reflected
+        # angles after the decomposed ones (mirror_partners, VariantFactory.build_order)
+        grids = [VariantKey.of(c, j) for j in factory.build_order()
                  for c in combos if factory.dependent(c)]
-        factory.build_now(list(dict.fromkeys(now)))
         later = [k for k in grids if k not in now]
+        factory.build_now(list(dict.fromkeys(now)), later=later if self._background else ())
         if self._background:
             factory.request(later)
         else:
@@ -350,7 +350,7 @@ class Simulator:
             combos = [c for c in combos if c == current]
         self._prepared.update(combos)
         keys = [self.factory.key(c) for c in combos if not self.factory.dependent(c)]
-        keys += [VariantKey.of(c, j) for j in _grid_order(self.n_angles)
+        keys += [VariantKey.of(c, j) for j in self.factory.build_order()
                  for c in combos if self.factory.dependent(c)]
         if self._background:
             self.factory.request(keys)

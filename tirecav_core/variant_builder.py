@@ -2,18 +2,23 @@
 The builder process of :class:`tirecav_core.variants.VariantFactory` (``builder='process'``).
 
 ``python -m tirecav_core.variant_builder`` reads JSON lines on standard input: first
-``{"config": values, "case": case, "store": root, "slots": n, "basis_min_states": n}``,
-then any number of ``{"keys": [key, ...]}`` (or ``{"first": [key, ...]}``: those before
-everything queued; ``{"slots": n}``: the store's build slots it may take from now on,
-:attr:`~tirecav_core.variants.VariantStore.slots`); it builds each key into the store
-and answers ``{"done": key}`` or ``{"error": key, "message": text}`` on standard output,
-one line each, in the order it finishes them, on :data:`WORKERS` threads. It runs only
-on idle CPU (SCHED_IDLE, nice 19), and the builds of one store share its slots
-(:data:`~tirecav_core.variants.BUILD_SLOTS` while a stream runs, one per core before)
-across processes (:meth:`VariantStore.build_turn`). A key that another
-process is building (its store lock is taken) is put back at the end of the queue; the
-last keys are waited for. It ends when its standard input closes (the factory closed,
-or the process that started it ended).
+``{"config": values, "case": case, "store": root, "slots": n, "basis_min_states": n,
+"now": [key, ...]}``, then any number of ``{"keys": [key, ...]}`` (or ``{"first": [key,
+...]}``: those before everything queued; ``{"slots": n}``: the store's build slots it may
+take from now on, :attr:`~tirecav_core.variants.VariantStore.slots`); it builds each key
+into the store and answers ``{"done": key}`` or ``{"error": key, "message": text}`` on
+standard output, one line each, in the order it finishes them.
+
+The ``now`` keys (a node's start: it waits for them, nothing streams yet) are built
+first, at the priority the process started with, one per core, as
+:meth:`VariantFactory.build_now` builds them. Then the process lowers itself to idle
+CPU (SCHED_IDLE, nice 19) for good and builds the queue on one thread per core, the
+builds of one store sharing its slots (:data:`~tirecav_core.variants.BUILD_SLOTS` while
+a stream runs, one per core before any exists) across processes
+(:meth:`VariantStore.build_turn`). A key that another process is building (its store
+lock is taken) is put back at the end of the queue; the last keys are waited for. It
+ends when its standard input closes (the factory closed, or the process that started it
+ended).
 """
 
 from __future__ import annotations
@@ -24,26 +29,32 @@ import os
 import signal
 import sys
 import threading
-from typing import Deque
+from typing import Deque, Optional
 
 from tirecav_core.parameters import ModelConfig
-from tirecav_core.variants import (BASIS_MIN_STATES, BUILD_SLOTS, VariantFactory,
-                                   VariantKey, VariantStore)
+from tirecav_core.variants import (BASIS_MIN_STATES, BUILD_SLOTS, VariantBuildError,
+                                   VariantFactory, VariantKey, VariantStore)
 
-#: Threads that build at once. One: the builders of the other wheels of a car take the
-#: other build slots of the store (``variants.BUILD_SLOTS``). Which way a grid variant is
-#: made (decomposed or reflected) does not depend on timing (``VariantFactory._mirrored``).
-WORKERS = 1
+#: Threads that build the queue: one per core, each build taking one of the store's
+#: slots (``VariantStore.build_turn``), so that the slots, not the threads, say how many
+#: builds run at once (one while a stream runs; one per core before, when a single node's
+#: builder then takes both cores). Which way a grid variant is made (decomposed or
+#: reflected) does not depend on timing (``VariantFactory._mirrored``).
+WORKERS = max(1, os.cpu_count() or 1)
 
 
-def main() -> int:
-    """Run the builder loop (see the module docstring); return the exit status."""
+def _idle_priority() -> None:
+    """Lower the calling thread (and the threads it starts from now on) to idle CPU."""
     try:
         os.nice(19)
         # only when a core would otherwise idle (Linux), below any nice level
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (OSError, AttributeError):
         pass
+
+
+def main() -> int:
+    """Run the builder loop (see the module docstring); return the exit status."""
     # Ctrl-C in a terminal reaches the whole process group: the node shuts down and
     # closes our standard input, which ends this process; no traceback of our own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -52,11 +63,20 @@ def main() -> int:
     if not first:
         return 0
     init = json.loads(first)
+    if not init.get('now'):
+        _idle_priority()
     factory = VariantFactory(ModelConfig.from_params(init['config']), init['case'],
                              store=VariantStore(init['store'],
                                                 init.get('slots', BUILD_SLOTS)),
                              basis_min_states=init.get('basis_min_states',
                                                        BASIS_MIN_STATES))
+    # Another version of the code than the node's (tirecav updated while it runs): its
+    # variants would land in a scope the node never reads. Every key fails, saying so.
+    mismatch = None
+    if init.get('scope') not in (None, factory.scope):
+        mismatch = (f'the builder\'s code differs from the node\'s (store scope '
+                    f'{factory.scope}, the node\'s {init["scope"]}): tirecav was changed '
+                    'while the node ran; restart the node')
     queue: Deque[VariantKey] = deque()
     ready = threading.Condition()
     closed = [False]
@@ -88,8 +108,36 @@ def main() -> int:
     threading.Thread(target=read, daemon=True).start()
     out_lock = threading.Lock()
     deferred = [0]
+    deferred_now = [0]
+
+    def emit(line: dict) -> bool:
+        with out_lock:
+            try:
+                stdout.write(json.dumps(line) + '\n')
+                stdout.flush()
+            except (BrokenPipeError, OSError, ValueError):
+                return False
+        return True
+
+    now = [VariantKey.from_json(k) for k in init.get('now', ())]
+    now_set = set(now)
+    if now:
+        with ready:
+            for key in reversed(now):
+                if key in queue:
+                    queue.remove(key)
+                queue.appendleft(key)
+    if now and mismatch is None:
+        # the structure and the cavity coupling once, before the threads build at once
+        try:
+            factory.warm_caches(now[0])
+        except Exception:       # the key's own build reports it
+            pass
 
     def work() -> None:
+        # A thread starts at the process's priority and lowers itself for good with the
+        # first key it takes that is not a start-up key (one the node waits for).
+        lowered = not now
         while True:
             with ready:
                 while not queue and not closed[0]:
@@ -104,41 +152,70 @@ def main() -> int:
                        and queue[0].speed_mm_s == key.speed_mm_s):
                     same.append(queue.popleft())
                 # a key another builder holds goes to the back while there is other work
-                wait = deferred[0] >= len(queue)
-            for k in [key] + same:
-                if not answer(k, wait):
+                # (a start-up key: behind the other start-up keys)
+                if key in now_set:
+                    wait = deferred_now[0] >= sum(1 for k in queue if k in now_set)
+                else:
+                    wait = deferred[0] >= len(queue)
+            if key not in now_set and not lowered:
+                _idle_priority()
+                lowered = True
+            group = [key] + same
+            for i, k in enumerate(group):
+                done = answer(k, wait)
+                if done is None and i == 0:
+                    # another builder has the angle: its other combinations go with it
+                    # (they share its undamped decomposition), to the back as well
+                    with ready:
+                        queue.extend(same)
+                        deferred[0] += len(same)
+                    break
+                if done is False:
                     return
 
-    def answer(key: VariantKey, wait: bool) -> bool:
+    def answer(key: VariantKey, wait: bool) -> Optional[bool]:
+        """Build or load ``key`` and answer; None: put back (another builder has it)."""
+        start_up = key in now_set
         try:
+            if mismatch is not None:
+                raise VariantBuildError(mismatch)
             if factory.store.contains(factory.scope, key):
                 variant = factory.get(key)
+            elif start_up:
+                # waited for by the node while nothing streams yet: at this thread's
+                # (normal) priority and without a slot, so that the start-up keys of
+                # every builder on the store are built at once and take the cores from
+                # the grid builds, which run at idle priority
+                variant = factory.get(key) if wait else factory.try_get(key)
             else:
-                # one build per core and store: the builders of the four wheels take
+                # One build per slot and store: the builders of the four wheels take
                 # turns instead of four eigen-decompositions at once thrashing the
-                # caches the streams run in
+                # caches the streams run in. A key another builder holds is waited for
+                # without a slot, or put back while there is other work.
                 with factory.store.build_turn():
-                    variant = factory.get(key) if wait else factory.try_get(key)
+                    variant = factory.try_get(key)
+                if variant is None and wait:
+                    variant = factory.get(key)
         except Exception as exc:        # report and go on with the rest of the queue
             line = {'error': key.to_json(), 'message': f'{type(exc).__name__}: {exc}'}
         else:
             if variant is None:
                 with ready:
-                    queue.append(key)
-                    deferred[0] += 1
-                return True
+                    if start_up:
+                        queue.insert(sum(1 for k in queue if k in now_set), key)
+                        deferred_now[0] += 1
+                    else:
+                        queue.append(key)
+                        deferred[0] += 1
+                return None
             line = {'done': key.to_json()}
         with ready:
-            deferred[0] = 0
-        with out_lock:
-            try:
-                stdout.write(json.dumps(line) + '\n')
-                stdout.flush()
-            except (BrokenPipeError, OSError, ValueError):
-                return False
-        return True
+            if start_up:
+                deferred_now[0] = 0
+            else:
+                deferred[0] = 0
+        return emit(line)
 
-    # At the lowest priority the workers only take what the stream leaves.
     workers = [threading.Thread(target=work, daemon=True) for _ in range(WORKERS)]
     for w in workers:
         w.start()

@@ -38,7 +38,7 @@ import sys
 import tempfile
 import threading
 from typing import (Any, Deque, Dict, Iterable, List, Mapping, NamedTuple, Optional,
-                    Tuple)
+                    Sequence, Tuple)
 
 import numpy as np
 from numpy.typing import NDArray
@@ -331,9 +331,14 @@ class VariantStore:
             if os.path.isdir(tmp):
                 shutil.rmtree(tmp, ignore_errors=True)
 
-    def build_turn(self) -> '_FileLock':
-        """Return one of the store's :attr:`slots` building slots, taken (all processes)."""
-        paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(self.slots)]
+    def build_turn(self, slots: Optional[int] = None) -> '_FileLock':
+        """
+        Return one of the store's building slots, taken (all processes).
+
+        ``slots``: how many there are for this build (default :attr:`slots`).
+        """
+        count = self.slots if slots is None else max(1, int(slots))
+        paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(count)]
         for path in paths:
             lock = _FileLock(path)
             if lock.acquire(False):
@@ -531,12 +536,31 @@ class VariantFactory:
         return VariantKey.of(combo, index, self.speed_key(speed))
 
     def grid_keys(self, combo: Tuple, speed_mm_s: Optional[int] = None) -> List[VariantKey]:
-        """Return the grid keys of a turning ``combo`` at a speed, nearest angle 0 first."""
+        """Return the grid keys of a turning ``combo`` at a speed, in :meth:`build_order`."""
         combo = Combo(*combo)
         speed_mm_s = self.speed_key() if speed_mm_s is None else int(speed_mm_s)
         if not self.dependent(combo):
             return [VariantKey.of(combo, None, speed_mm_s)]
-        return [VariantKey.of(combo, j, speed_mm_s) for j in _grid_order(self.n_angles)]
+        return [VariantKey.of(combo, j, speed_mm_s) for j in self.build_order(speed_mm_s)]
+
+    def build_order(self, speed_mm_s: int = 0) -> List[int]:
+        """
+        Return the grid indices in the order they are best built: decomposed ones first.
+
+        Nearest to wheel angle 0 first (:func:`_grid_order`), the angles that are
+        reflections of another (:meth:`_mirrored`: standing only) after every angle that
+        is decomposed: a reflection needs its source, and a builder that took it before
+        would wait for the source's build while holding one of the store's slots.
+        """
+        order = _grid_order(self.n_angles)
+        if speed_mm_s != 0:
+            return order
+        rank = {j: i for i, j in enumerate(order)}
+
+        def reflected(j: int) -> bool:
+            partner = self._mirror.get(j)
+            return partner is not None and partner[0] != j and rank[partner[0]] < rank[j]
+        return [j for j in order if not reflected(j)] + [j for j in order if reflected(j)]
 
     # ------------------------------------------------------------------ lookups
 
@@ -645,9 +669,12 @@ class VariantFactory:
         self._share_stored(key, found)
         return self._insert(found)
 
-    def build_now(self, keys: List[VariantKey]) -> None:
+    def build_now(self, keys: List[VariantKey], later: Sequence[VariantKey] = ()) -> None:
         """
         Build ``keys`` before returning, on both cores when there are several.
+
+        ``later``: keys that will be requested next (:meth:`request`); a builder process
+        started here gets them at once, so that its idle cores begin on them.
 
         The first goes alone (it fills the shared structure and coupling caches), then
         the rest on two threads: the eigen-decompositions release the interpreter lock,
@@ -655,6 +682,8 @@ class VariantFactory:
         """
         keys = [k for k in keys if self.built(k) is None]
         if not keys:
+            return
+        if self._builder_kind == 'process' and self._build_first_in_process(keys, later):
             return
         small = [k for k in keys if k.angle_index is None]
         lead = small[0] if small else keys[0]
@@ -670,6 +699,33 @@ class VariantFactory:
         with ThreadPoolExecutor(max_workers=2, thread_name_prefix='tirecav-start') as pool:
             for future in [pool.submit(self.get, key) for key in rest]:
                 future.result()
+
+    def _build_first_in_process(self, keys: List[VariantKey],
+                                later: Sequence[VariantKey] = ()) -> bool:
+        """
+        Have a new builder process build ``keys`` first and wait for them; return whether.
+
+        Only before the process exists (a node's start, nothing streaming yet): it builds
+        them at this process's priority on every core, then goes on at idle priority with
+        what :meth:`request` queues. This process does no eigen-decomposition, and its
+        memory never holds one (``docs/node.md``, memory). Keys found in the store are
+        read here at once. False (nothing done) once the process runs: a running one
+        builds at idle priority, and a later build that must finish before the caller goes
+        on is made in this process, as by the other factories.
+        """
+        with self._lock:
+            if self._process is not None and self._process.alive:
+                return False
+        missing = [k for k in keys if self.stored(k) is None]
+        if missing:
+            with self._lock:
+                futures = [self._futures.setdefault(k, Future()) for k in missing]
+                self._process = _BuilderProcess(self, now=missing)
+            if later:
+                self.request(later)
+            for future in futures:
+                future.result()         # a VariantBuildError names the key and the reason
+        return True
 
     def request(self, keys: Iterable[VariantKey], first: bool = False) -> List[Future]:
         """
@@ -797,6 +853,18 @@ class VariantFactory:
         if loss is not None:
             changes['controls.acoustic_damping.loss_factor'] = loss
         return self._left_config.with_values(changes)
+
+    def warm_caches(self, key: VariantKey) -> None:
+        """
+        Assemble the model of ``key`` once and drop it: the shared parts are then cached.
+
+        What every variant of the tire shares (``model._structure``, the cavity
+        coupling) is computed once, so that threads that start building at once do not
+        each compute it.
+        """
+        index = key.angle_index
+        self._model(key.combo, 0.0 if index is None else index * self.angle_step_rad,
+                    key.speed)
 
     def _model(self, combo: Tuple, angle_rad: float, speed: float = 0.0):
         from tirecav_core.model import build_model
@@ -968,14 +1036,17 @@ class _BuilderProcess:
     The separate builder process of a factory and the thread that listens to it.
 
     Protocol (one JSON object a line): the factory sends ``{"config": values, "case":
-    case, "store": root}`` once, then ``{"keys": [key, ...]}``; the process answers
+    case, "store": root, "scope": scope, "now": [key, ...]}`` once (``now``: built
+    first, at the priority the process starts with; ``scope``: the factory's, which the
+    process must compute as well: its code is the same), then ``{"keys": [key, ...]}``;
+    the process answers
     ``{"done": key}`` once a key is in the store, ``{"error": key, "message": text}``
     when it failed. A process that ends fails every key it had not answered.
     """
 
-    def __init__(self, factory: VariantFactory) -> None:
+    def __init__(self, factory: VariantFactory, now: Sequence[VariantKey] = ()) -> None:
         self._factory = factory
-        self._sent: List[VariantKey] = []
+        self._sent: List[VariantKey] = list(now)
         self._answered = set()
         self._io_lock = threading.Lock()
         env = dict(os.environ)
@@ -985,7 +1056,8 @@ class _BuilderProcess:
             text=True, bufsize=1, close_fds=True)
         self._write({'config': _jsonable(factory.config.values), 'case': factory.case,
                      'store': factory.store.root, 'slots': factory.store.slots,
-                     'basis_min_states': factory.basis_min_states})
+                     'basis_min_states': factory.basis_min_states,
+                     'scope': factory.scope, 'now': [k.to_json() for k in now]})
         self._listener = threading.Thread(target=self._listen, daemon=True,
                                           name='tirecav-variants-listener')
         self._listener.start()

@@ -31,11 +31,12 @@ a namespace or a remapping moves them):
     active controls and the preload, every ``diagnostics_period_s``.
 
 Every control variant the node may switch to that does not turn with the wheel is built
-before the ``road_height`` subscription exists; the rotating-tube grids and new loss
-factors are built by a separate process at the lowest CPU priority
+before the ``road_height`` subscription exists, by a separate process
 (:class:`tirecav_core.variants.VariantFactory`, ``builder='process'``) into an on-disk
-store shared by every node of the same tire, so the stream never shares the interpreter
-with an assembly. The bad-input rules and the threading are in docs/node.md.
+store shared by every node of the same tire; the same process then lowers itself to the
+lowest CPU priority and builds the rotating-tube grids and new loss factors, so the
+stream never shares the interpreter with an assembly and the node's memory never holds
+an eigen-decomposition. The bad-input rules and the threading are in docs/node.md.
 """
 
 from __future__ import annotations
@@ -147,9 +148,14 @@ class SpindleLoadsNode(Node):
         started = time.perf_counter()
         self.get_logger().info('building the control variants that do not turn with the '
                                'wheel (the road_height subscription follows)')
-        store = VariantStore(values['variant_cache_dir'] or default_store_root())
-        # Background assembly in a process of its own: a thread here would take the
-        # interpreter lock from the road loop for most of a minute (docs/node.md).
+        # Before the subscription exists nothing streams here: with every variant to be
+        # built first, the builder takes one build per core from its start.
+        first = bool(values['variants_before_subscribing'])
+        store = VariantStore(values['variant_cache_dir'] or default_store_root(),
+                             slots=(os.cpu_count() or 1) if first else BUILD_SLOTS)
+        # Assembly in a process of its own: a thread here would take the interpreter lock
+        # from the road loop for most of a minute, and the decompositions' workspace
+        # would stay in this process's heap (docs/node.md).
         self._factory = VariantFactory(config, 'deformed', store=store, builder='process')
         # A real-time stream never waits for a grid eigen-decomposition: while the
         # background fills the rotating-tube grid, a step uses the nearest angle built.
@@ -160,7 +166,7 @@ class SpindleLoadsNode(Node):
         #: Seconds spent building every variant before subscribing
         #: (``variants_before_subscribing``); 0 when they are left to the background.
         self.variants_wait_s = 0.0
-        if values['variants_before_subscribing'] and self._factory.pending():
+        if first and self._factory.pending():
             self.variants_wait_s = self._build_before_subscribing(store)
         # Everything else is built by the builder process: the assembly caches go.
         from tirecav_core.model import clear_build_caches

@@ -199,3 +199,42 @@ def test_the_undamped_basis_grid_reflects_and_builds_in_a_process(config, tmp_pa
             assert_same_variant(future.result(timeout=300.0), grid[key])
     finally:
         factory.close()
+
+
+def test_build_now_in_a_builder_process_builds_the_start_up_keys_there(config, reference,
+                                                                        tmp_path):
+    """
+    builder='process': the keys a caller waits for are built by the new process, not here.
+
+    Equal to this thread's builds (:func:`assert_same_variant`), none assembled in this
+    process, and the keys queued behind (``later``) arrive through the same process.
+    """
+    keys = [VariantKey.of(Combo(True, False, False, None)),
+            VariantKey.of(Combo(False, True, False, None))]
+    here = VariantFactory(config)
+    expected = {k: here.get(k) for k in keys}
+    _CountingFactory.builds = 0
+    factory = _CountingFactory(config, store=VariantStore(str(tmp_path)), builder='process')
+    try:
+        grid = factory.grid_keys(TUBES)
+        factory.build_now(keys, later=grid)
+        assert _CountingFactory.builds == 0
+        for key in keys:
+            assert_same_variant(factory.built(key), expected[key])
+        assert factory.wait_ready(300.0)
+        for key in grid:
+            assert_same_variant(factory.built(key), reference[key])
+        assert _CountingFactory.builds == 0
+    finally:
+        factory.close()
+
+
+def test_a_builder_process_of_other_code_fails_every_key_saying_so(config, tmp_path):
+    """A builder whose store scope is not the factory's (code changed meanwhile) says so."""
+    factory = VariantFactory(config, store=VariantStore(str(tmp_path)), builder='process')
+    factory.scope = 'not-this-code'
+    try:
+        with pytest.raises(VariantBuildError, match='restart the node'):
+            factory.build_now([VariantKey.of(Combo(True, False, False, None))])
+    finally:
+        factory.close()
