@@ -67,9 +67,13 @@ BUILD_SLOTS = 1
 #: tubes (1124 coordinates, the two symmetry families coupled) in 3.8 s of CPU against
 #: 33.7 s for the whole 2n x 2n eigen-problems (``bench/bench_variant.py``), the FRF
 #: within 2e-7 of the channel scale of the exact one over 10-500 Hz
-#: (``docs/time-domain.md`` section 4a). Smaller systems (the real tire without tubes:
-#: 561) take the exact decomposition, which costs them little.
-BASIS_MIN_STATES = 800
+#: (``docs/time-domain.md`` section 4a). The default tire without tubes (680
+#: coordinates, the laminated band) takes it too: 0.53 s of CPU against 3.05 s for the
+#: exact decomposition, the FRF within 5.3e-7 of the channel scale (without the cavity,
+#: 665 coordinates: 0.21 s against 1.89 s, 3e-15). Smaller systems (the seed's, 261
+#: coordinates; 524 with the tubes) take the exact decomposition, which costs them
+#: little: a first-order problem of 1200 x 1200 takes about a second.
+BASIS_MIN_STATES = 600
 
 #: Speed families (:meth:`VariantFactory._family`) a factory keeps.
 FAMILIES_KEPT = 2
