@@ -162,6 +162,7 @@ class SpindleLoadsNode(Node):
         self._sim = Simulator(config, case='deformed', missing_angle='nearest',
                               factory=self._factory)
         self.build_time_s = time.perf_counter() - started
+        self._stop_if_shut_down()
         self._warn_if_the_road_pulls(config)
         #: Seconds spent building every variant before subscribing
         #: (``variants_before_subscribing``); 0 when they are left to the background.
@@ -247,16 +248,30 @@ class SpindleLoadsNode(Node):
             f'(variants_before_subscribing; store {store.root})')
         self._factory.set_build_slots(os.cpu_count() or 1)
         try:
-            while not self._factory.wait_ready(5.0):
-                done = total - self._factory.pending()
-                self.get_logger().info(f'variants before subscribing: {done} of {total} '
-                                       f'built ({time.perf_counter() - started:.0f} s)')
+            last = started
+            while not self._factory.wait_ready(0.2):
+                self._stop_if_shut_down()
+                if time.perf_counter() - last >= 5.0:
+                    last = time.perf_counter()
+                    done = total - self._factory.pending()
+                    self.get_logger().info(f'variants before subscribing: {done} of {total} '
+                                           f'built ({last - started:.0f} s)')
         finally:
             self._factory.set_build_slots(BUILD_SLOTS)
         elapsed = time.perf_counter() - started
         self.get_logger().info(f'variants before subscribing: all {total} built in '
                                f'{elapsed:.1f} s')
         return elapsed
+
+    def _stop_if_shut_down(self) -> None:
+        """
+        End the start-up when the context was shut down meanwhile (Ctrl-C, SIGTERM).
+
+        rclpy's signal handler shuts the context down; the start-up's waits for the
+        builder would otherwise go on, and every call into rcl after them fails.
+        """
+        if not self.context.ok():
+            raise ExternalShutdownException()
 
     def _warn_if_the_road_pulls(self, config: ModelConfig) -> None:
         """Log a warning when the static contact has a negative pressure (not unilateral)."""

@@ -10,6 +10,7 @@ the node where the user sees it (``/diagnostics``).
 """
 
 import os
+import signal
 import sys
 import threading
 import time
@@ -127,6 +128,38 @@ def test_variants_before_subscribing_are_ready_at_the_match(ros, start_process):
     log = proc.log()
     assert 'control variants before subscribing to road_height' in log
     assert 'variants before subscribing: all' in log
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_signal_while_the_variants_build_before_subscribing_ends_the_node(
+        start_process, signum):
+    """
+    Ctrl-C (SIGINT) or SIGTERM during ``variants_before_subscribing``'s wait: a clean end.
+
+    The default file on an empty store: the wait lasts most of a minute; the signal comes
+    once the node says it builds before subscribing. rclpy's handler shuts the context
+    down, and the node must leave its wait instead of building on: it ends within 10 s
+    with status 0, and its builder process is gone with it.
+    """
+    proc = start_process(node_argv('--params-file', CONFIG,
+                                   '-p', 'variants_before_subscribing:=true'))
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    while 'control variants before subscribing to road_height' not in proc.log():
+        assert proc.proc.poll() is None, proc.log()
+        assert time.monotonic() < deadline, proc.log()
+        time.sleep(0.1)
+    children = f'/proc/{proc.proc.pid}/task/{proc.proc.pid}/children'
+    with open(children, encoding='ascii') as f:
+        builders = [int(pid) for pid in f.read().split()]
+    assert builders, 'no builder process'
+    proc.proc.send_signal(signum)
+    assert proc.wait(10.0) == 0, proc.log()
+    deadline = time.monotonic() + 10.0
+    for pid in builders:
+        while os.path.exists(f'/proc/{pid}') and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not os.path.exists(f'/proc/{pid}'), f'builder {pid} outlived its node'
 
 
 @pytest.mark.dds
