@@ -74,8 +74,8 @@ def main() -> int:
     # variants would land in a scope the node never reads. Every key fails, saying so.
     mismatch = None
     if init.get('scope') not in (None, factory.scope):
-        mismatch = (f'the builder\'s code differs from the node\'s (store scope '
-                    f'{factory.scope}, the node\'s {init["scope"]}): tirecav was changed '
+        mismatch = ('the code of the builder differs from that of the node (store scope '
+                    f'{factory.scope}, the node: {init["scope"]}): tirecav was changed '
                     'while the node ran; restart the node')
     queue: Deque[VariantKey] = deque()
     ready = threading.Condition()
@@ -160,61 +160,111 @@ def main() -> int:
             if key not in now_set and not lowered:
                 _idle_priority()
                 lowered = True
-            group = [key] + same
-            for i, k in enumerate(group):
-                done = answer(k, wait)
-                if done is None and i == 0:
-                    # another builder has the angle: its other combinations go with it
-                    # (they share its undamped decomposition), to the back as well
-                    with ready:
-                        queue.extend(same)
-                        deferred[0] += len(same)
-                    break
-                if done is False:
+            if key in now_set:
+                if answer_start_up(key, wait) is False:
                     return
+                group = same
+            else:
+                group = [key] + same
+            if group and answer_group(group, wait) is False:
+                return
 
-    def answer(key: VariantKey, wait: bool) -> Optional[bool]:
-        """Build or load ``key`` and answer; None: put back (another builder has it)."""
-        start_up = key in now_set
+    def failed(key: VariantKey, exc: Exception) -> dict:
+        return {'error': key.to_json(), 'message': f'{type(exc).__name__}: {exc}'}
+
+    def answer_start_up(key: VariantKey, wait: bool) -> Optional[bool]:
+        """
+        Build or load a start-up key and answer; None: put back (another builder has it).
+
+        The node waits for it while nothing streams yet: built at this thread's (normal)
+        priority and without a slot, so that the start-up keys of every builder on the
+        store are built at once and take the cores from the grid builds, which run at
+        idle priority.
+        """
         try:
             if mismatch is not None:
                 raise VariantBuildError(mismatch)
-            if factory.store.contains(factory.scope, key):
-                variant = factory.get(key)
-            elif start_up:
-                # waited for by the node while nothing streams yet: at this thread's
-                # (normal) priority and without a slot, so that the start-up keys of
-                # every builder on the store are built at once and take the cores from
-                # the grid builds, which run at idle priority
-                variant = factory.get(key) if wait else factory.try_get(key)
-            else:
-                # One build per slot and store: the builders of the four wheels take
-                # turns instead of four eigen-decompositions at once thrashing the
-                # caches the streams run in. A key another builder holds is waited for
-                # without a slot, or put back while there is other work.
-                with factory.store.build_turn():
-                    variant = factory.try_get(key)
-                if variant is None and wait:
-                    variant = factory.get(key)
+            variant = factory.get(key) if wait else factory.try_get(key)
         except Exception as exc:        # report and go on with the rest of the queue
-            line = {'error': key.to_json(), 'message': f'{type(exc).__name__}: {exc}'}
+            line = failed(key, exc)
         else:
             if variant is None:
                 with ready:
-                    if start_up:
-                        queue.insert(sum(1 for k in queue if k in now_set), key)
-                        deferred_now[0] += 1
-                    else:
-                        queue.append(key)
-                        deferred[0] += 1
+                    queue.insert(sum(1 for k in queue if k in now_set), key)
+                    deferred_now[0] += 1
                 return None
             line = {'done': key.to_json()}
         with ready:
-            if start_up:
-                deferred_now[0] = 0
-            else:
-                deferred[0] = 0
+            deferred_now[0] = 0
         return emit(line)
+
+    def answer_group(group, wait: bool) -> Optional[bool]:
+        """
+        Build or load the keys of one wheel angle (or one key) and answer each.
+
+        One build per slot and store: the builders of the four wheels take turns instead
+        of four eigen-decompositions at once thrashing the caches the streams run in.
+        Under the slot the store locks of the whole group are taken at once, so that the
+        combinations of one angle, which share its undamped decomposition, are built by
+        one thread (another builder that finds one locked leaves the angle to it). Keys
+        another builder holds are waited for without a slot, or put back while there is
+        other work. None: some were put back.
+        """
+        lines, held = [], []
+        try:
+            if mismatch is not None:
+                raise VariantBuildError(mismatch)
+            todo = []
+            for key in group:
+                if factory.store.contains(factory.scope, key):
+                    factory.get(key)
+                    lines.append({'done': key.to_json()})
+                else:
+                    todo.append(key)
+            if todo:
+                with factory.store.build_turn():
+                    locks = [factory.store.lock(factory.scope, k, blocking=False)
+                             for k in todo]
+                    try:
+                        for key, lock in zip(todo, locks):
+                            if lock is None:
+                                held.append(key)
+                                continue
+                            try:
+                                factory.build_held(key)
+                            except Exception as exc:    # the group goes on
+                                lines.append(failed(key, exc))
+                            else:
+                                lines.append({'done': key.to_json()})
+                            finally:
+                                lock.release()
+                    finally:
+                        for lock in locks:
+                            if lock is not None:
+                                lock.release()
+            if held and wait:
+                for key in held:
+                    try:
+                        factory.get(key)
+                    except Exception as exc:
+                        lines.append(failed(key, exc))
+                    else:
+                        lines.append({'done': key.to_json()})
+                held = []
+        except Exception as exc:        # report and go on with the rest of the queue
+            done = {tuple(line.get('done') or line['error']) for line in lines}
+            lines += [failed(k, exc) for k in group if tuple(k.to_json()) not in done]
+            held = []
+        with ready:
+            if held:
+                queue.extend(held)
+                deferred[0] += len(held)
+            if lines:
+                deferred[0] = 0 if not held else deferred[0]
+        for line in lines:
+            if not emit(line):
+                return False
+        return None if held else True
 
     workers = [threading.Thread(target=work, daemon=True) for _ in range(WORKERS)]
     for w in workers:

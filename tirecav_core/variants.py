@@ -37,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from typing import (Any, Deque, Dict, Iterable, List, Mapping, NamedTuple, Optional,
                     Sequence, Tuple)
 
@@ -60,6 +61,9 @@ STORE_FORMAT = 1
 #: while two builders ran (test_realtime.py, on a quiet machine), although the builders
 #: run SCHED_IDLE; with one, both passed.
 BUILD_SLOTS = 1
+
+#: How often a builder waiting for a build slot tries every slot again [s].
+SLOT_POLL_S = 0.02
 
 #: Assembled systems with more coordinates than this are decomposed in the basis of
 #: their undamped modes up to ``reduction.fmax_hz`` (``ModalStateSpace.from_system(...,
@@ -339,17 +343,20 @@ class VariantStore:
         """
         Return one of the store's building slots, taken (all processes).
 
-        ``slots``: how many there are for this build (default :attr:`slots`).
+        ``slots``: how many there are for this build (default :attr:`slots`). While
+        every slot is taken, all are tried again every :data:`SLOT_POLL_S`: a builder
+        that blocked on one of them would leave another idle when that one came free
+        first (measured: four nodes' builders on two slots left a core idle for 31 of
+        the 150 CPU seconds of their start).
         """
         count = self.slots if slots is None else max(1, int(slots))
         paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(count)]
-        for path in paths:
-            lock = _FileLock(path)
-            if lock.acquire(False):
-                return lock
-        lock = _FileLock(paths[os.getpid() % len(paths)])
-        lock.acquire(True)
-        return lock
+        while True:
+            for path in paths:
+                lock = _FileLock(path)
+                if lock.acquire(False):
+                    return lock
+            time.sleep(SLOT_POLL_S)
 
     def lock(self, scope: str, key: VariantKey, blocking: bool = True) -> Optional['_FileLock']:
         """
@@ -671,6 +678,23 @@ class VariantFactory:
         if found is None:
             return None
         self._share_stored(key, found)
+        return self._insert(found)
+
+    def build_held(self, key: VariantKey) -> Variant:
+        """
+        Return variant ``key`` from the store, building and storing it first if missing.
+
+        The caller holds the key's store lock (:meth:`VariantStore.lock`): a builder
+        process that takes the locks of every combination of one wheel angle at once.
+        """
+        found = self.store.load(self.scope, key)
+        if found is None:
+            self.store.save(self.scope, self._build(key))
+            found = self.store.load(self.scope, key)
+            if found is None:
+                raise VariantBuildError(f'variant {key.name()}: stored but not readable in '
+                                        f'{self.store.root}')
+            self._share_stored(key, found)
         return self._insert(found)
 
     def build_now(self, keys: List[VariantKey], later: Sequence[VariantKey] = ()) -> None:
