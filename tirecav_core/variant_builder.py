@@ -10,11 +10,12 @@ into the store and answers ``{"done": key}`` or ``{"error": key, "message": text
 standard output, one line each, in the order it finishes them.
 
 The ``now`` keys (a node's start: it waits for them, nothing streams yet) are built
-first, at the priority the process started with, one per core, as
-:meth:`VariantFactory.build_now` builds them. Then the process lowers itself to idle
-CPU (SCHED_IDLE, nice 19) for good and builds the queue on one thread per core, the
-builds of one store sharing its slots (:data:`~tirecav_core.variants.BUILD_SLOTS` while
-a stream runs, one per core before any exists) across processes
+first, at the priority the process started with and without a slot, so that the
+start-up keys of every builder on the store are built at once. Then the process lowers
+itself to idle CPU (SCHED_IDLE, nice 19) for good and builds the queue on
+:data:`WORKERS` threads, the builds of one store sharing its slots
+(:data:`~tirecav_core.variants.BUILD_SLOTS` while a stream runs, one per core before any
+exists) across processes
 (:meth:`VariantStore.build_turn`). A key that another process is building (its store
 lock is taken) is put back at the end of the queue; the last keys are waited for. It
 ends when its standard input closes (the factory closed, or the process that started it
@@ -35,12 +36,14 @@ from tirecav_core.parameters import ModelConfig
 from tirecav_core.variants import (BASIS_MIN_STATES, BUILD_SLOTS, VariantBuildError,
                                    VariantFactory, VariantKey, VariantStore)
 
-#: Threads that build the queue: one per core, each build taking one of the store's
-#: slots (``VariantStore.build_turn``), so that the slots, not the threads, say how many
-#: builds run at once (one while a stream runs; one per core before, when a single node's
-#: builder then takes both cores). Which way a grid variant is made (decomposed or
-#: reflected) does not depend on timing (``VariantFactory._mirrored``).
-WORKERS = max(1, os.cpu_count() or 1)
+#: Threads that build the queue. One: an assembly is mostly interpreter work, and two
+#: builds in one process share its interpreter lock (measured 2026-12-18, one node on an
+#: empty store, every variant of the default tire: 107 s and 123 CPU s with a thread per
+#: core, 97 s and 94 CPU s with one; four nodes 69 s and 67 s); the builders of the other
+#: wheels of a car take the other build slots of the store (``variants.BUILD_SLOTS``).
+#: Which way a grid variant is made (decomposed or reflected) does not depend on timing
+#: (``VariantFactory._mirrored``).
+WORKERS = 1
 
 
 def _idle_priority() -> None:

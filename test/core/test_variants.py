@@ -201,8 +201,8 @@ def test_the_undamped_basis_grid_reflects_and_builds_in_a_process(config, tmp_pa
         factory.close()
 
 
-def test_build_now_in_a_builder_process_builds_the_start_up_keys_there(config, reference,
-                                                                        tmp_path):
+def test_build_now_in_a_builder_process_builds_the_start_up_keys_there(
+        config, reference, tmp_path):
     """
     builder='process': the keys a caller waits for are built by the new process, not here.
 
