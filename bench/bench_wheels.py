@@ -298,10 +298,11 @@ def main() -> int:
                 if args.wait_ready:
                     print('    every variant ready after [s from start] ' + ', '.join(
                         f'{w}: {"-" if s is None else f"{s:.1f}"}' for w, s in ready.items()))
-                    print(f'    CPU from start to ready: builders '
-                          f'{sum(nodes["builder_cpu_at_end_s"].values()):.1f} s, nodes '
-                          f'{sum(nodes["node_cpu_at_end_s"].values()):.1f} s in all (the '
-                          f'nodes build the variants that do not turn with the wheel)')
+                    print(f'    CPU from the start to every variant ready and the stream '
+                          f'answered: builders '
+                          f'{sum(nodes["builder_cpu_at_end_s"].values()):.1f} s (every '
+                          f'variant), nodes {sum(nodes["node_cpu_at_end_s"].values()):.1f} s '
+                          f'in all (their start and the stream)')
                 stages = [('end of stream', mem)]
                 if args.wait_ready:
                     stages.append(('all variants ready', nodes['memory_ready_mb']))
