@@ -353,9 +353,10 @@ def test_a_speed_ramp_from_joint_states_loses_nothing_and_splits_the_cavity(ros,
     state (position and velocity, 200 Hz, as a wheel-speed source sends it) and the road
     (white, 0.3 mm rms) stream from the match. Every road sample is answered once, in
     order, none missing; the node reports the speed it was given, from joint_states, and
-    uses its grid speed throughout; F_z's cavity pair is 2 f_rot apart: over a window
-    the speed sweeps, so the separation lies between 2 f_rot at the window's ends,
-    widened by half a grid step each way and two spectral bins (0.98 Hz each).
+    uses its grid speed throughout; F_z's cavity pair opens with the speed: over a window
+    the speed sweeps, so the separation lies between the model's own separations (its
+    frequency response at a speed) at the window's ends, widened by half a grid step
+    each way and two spectral bins (0.98 Hz each).
     """
     import subprocess
 
@@ -420,17 +421,31 @@ def test_a_speed_ramp_from_joint_states_loses_nothing_and_splits_the_cavity(ros,
     assert values['speed_substitutions'] == '0'
     rows = np.frombuffer(b''.join(client.data), dtype=np.uint8).reshape(n, -1)
     fz = decode_records(WRENCH_STAMPED, rows)[1][:, 2]
-    half = 10.0 / 3.6 / 2.0 / (2.0 * np.pi * r_e)      # half a grid step, in f_rot [Hz]
+    # The model's own pair at a speed (the standing tire's basis at that speed,
+    # rolling.SpeedFamily): 2 f_rot plus the static split and the band's pull, which
+    # widen it by 2-4 Hz over 50-100 km/h; 2 f_rot alone is a first-order bound only.
+    from tirecav_core.rolling import SpeedFamily, SpeedForm
+    family = SpeedFamily(SpeedForm.build(ModelConfig.from_yaml(CONFIG), 'deformed'), 1000.0)
+    ff = np.arange(190.0, 290.0, 0.05)
+
+    def pair_separation(freq, power):
+        idx = signal.find_peaks(power)[0]
+        top = [freq[k] for k in idx[np.argsort(power[idx])[::-1]]]
+        return abs(top[0] - next(x for x in top[1:] if abs(x - top[0]) > 8.0))
+
+    def model_separation(v):
+        modal = family.at_speed(v)
+        H = modal.frf(ff)[:, modal.output_names.index('fz'), modal.input_names.index('road')]
+        return pair_separation(ff, np.abs(H))
+    half = 10.0 / 3.6 / 2.0                            # half a grid step [m/s]
     seps = []
     for a, b in ((8.0, 12.0), (16.0, 20.0)):
         sl = slice(int(a * rate_hz), int(b * rate_hz))
         f, p = signal.welch(fz[sl], fs=rate_hz, nperseg=2048)
         band = (f > 190.0) & (f < 290.0)
-        idx = signal.find_peaks(p[band])[0]
-        top = [f[band][k] for k in idx[np.argsort(p[band][idx])[::-1]]]
-        sep = abs(top[0] - next(x for x in top[1:] if abs(x - top[0]) > 8.0))
-        rot = speed[sl][[0, -1]] / (2.0 * np.pi * r_e)
-        assert 2.0 * (rot[0] - half) - 2.0 < sep < 2.0 * (rot[1] + half) + 2.0, (a, sep, rot)
+        sep = pair_separation(f[band], p[band])
+        low, high = model_separation(speed[sl][0] - half), model_separation(speed[sl][-1] + half)
+        assert low - 2.0 < sep < high + 2.0, (a, sep, low, high)
         seps.append(sep)
     print(f'cavity pair {seps[0]:.1f} Hz apart at 8-12 s, {seps[1]:.1f} Hz at 16-20 s; '
           f'{client.refused} offers held back by the node')
