@@ -130,12 +130,6 @@ def main() -> int:
                 if key in queue:
                     queue.remove(key)
                 queue.appendleft(key)
-    if now and mismatch is None:
-        # the structure and the cavity coupling once, before the threads build at once
-        try:
-            factory.warm_caches(now[0])
-        except Exception:       # the key's own build reports it
-            pass
 
     def work() -> None:
         # A thread starts at the process's priority and lowers itself for good with the

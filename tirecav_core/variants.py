@@ -339,18 +339,16 @@ class VariantStore:
             if os.path.isdir(tmp):
                 shutil.rmtree(tmp, ignore_errors=True)
 
-    def build_turn(self, slots: Optional[int] = None) -> '_FileLock':
+    def build_turn(self) -> '_FileLock':
         """
-        Return one of the store's building slots, taken (all processes).
+        Return one of the store's :attr:`slots` building slots, taken (all processes).
 
-        ``slots``: how many there are for this build (default :attr:`slots`). While
-        every slot is taken, all are tried again every :data:`SLOT_POLL_S`: a builder
+        While every slot is taken, all are tried again every :data:`SLOT_POLL_S`: a builder
         that blocked on one of them would leave another idle when that one came free
         first (measured: four nodes' builders on two slots left a core idle for 31 of
         the 150 CPU seconds of their start).
         """
-        count = self.slots if slots is None else max(1, int(slots))
-        paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(count)]
+        paths = [os.path.join(self.root, f'.building.{i}.lock') for i in range(self.slots)]
         while True:
             for path in paths:
                 lock = _FileLock(path)
@@ -634,17 +632,10 @@ class VariantFactory:
         if self.store is None:
             return self._insert(self._build(key))
         found = self.store.load(self.scope, key)
-        if found is None:
-            with self.store.lock(self.scope, key):
-                found = self.store.load(self.scope, key)
-                if found is None:
-                    self.store.save(self.scope, self._build(key))
-                    found = self.store.load(self.scope, key)
-        if found is None:
-            raise VariantBuildError(f'variant {key.name()}: stored but not readable in '
-                                    f'{self.store.root}')
-        self._share_stored(key, found)
-        return self._insert(found)
+        if found is not None:
+            return self._insert(found)
+        with self.store.lock(self.scope, key):
+            return self.build_held(key)
 
     def stored(self, key: VariantKey) -> Optional[Variant]:
         """
@@ -671,21 +662,15 @@ class VariantFactory:
         if lock is None:
             return None
         with lock:
-            found = self.store.load(self.scope, key)
-            if found is None:
-                self.store.save(self.scope, self._build(key))
-                found = self.store.load(self.scope, key)
-        if found is None:
-            return None
-        self._share_stored(key, found)
-        return self._insert(found)
+            return self.build_held(key)
 
     def build_held(self, key: VariantKey) -> Variant:
         """
         Return variant ``key`` from the store, building and storing it first if missing.
 
-        The caller holds the key's store lock (:meth:`VariantStore.lock`): a builder
-        process that takes the locks of every combination of one wheel angle at once.
+        The caller holds the key's store lock (:meth:`VariantStore.lock`): :meth:`get`,
+        :meth:`try_get`, or a builder process that takes the locks of every combination
+        of one wheel angle at once.
         """
         found = self.store.load(self.scope, key)
         if found is None:
@@ -734,7 +719,8 @@ class VariantFactory:
         Have a new builder process build ``keys`` first and wait for them; return whether.
 
         Only before the process exists (a node's start, nothing streaming yet): it builds
-        them at this process's priority on every core, then goes on at idle priority with
+        them at this process's priority (the builders of one store at once, each key
+        once), then goes on at idle priority with
         what :meth:`request` queues. This process does no eigen-decomposition, and its
         memory never holds one (``docs/node.md``, memory). Keys found in the store are
         read here at once. False (nothing done) once the process runs: a running one
@@ -881,18 +867,6 @@ class VariantFactory:
         if loss is not None:
             changes['controls.acoustic_damping.loss_factor'] = loss
         return self._left_config.with_values(changes)
-
-    def warm_caches(self, key: VariantKey) -> None:
-        """
-        Assemble the model of ``key`` once and drop it: the shared parts are then cached.
-
-        What every variant of the tire shares (``model._structure``, the cavity
-        coupling) is computed once, so that threads that start building at once do not
-        each compute it.
-        """
-        index = key.angle_index
-        self._model(key.combo, 0.0 if index is None else index * self.angle_step_rad,
-                    key.speed)
 
     def _model(self, combo: Tuple, angle_rad: float, speed: float = 0.0):
         from tirecav_core.model import build_model

@@ -235,18 +235,17 @@ class SpindleLoadsNode(Node):
         """
         Build every pending variant before the road subscription exists; return the time.
 
-        Nothing streams to this node yet, so its builder takes one build per core
-        (``VariantFactory.set_build_slots``) instead of the one slot that keeps a running
-        stream whole (``variants.BUILD_SLOTS``), and goes back to it before the topics
-        are created. Progress is logged every 5 s; a variant that fails is reported by
-        the diagnostics as in the background case.
+        Nothing streams to this node yet, so its store was opened with one build slot
+        per core instead of the one that keeps a running stream whole
+        (``variants.BUILD_SLOTS``); the builder goes back to that before the topics are
+        created (``VariantFactory.set_build_slots``). Progress is logged every 5 s; a
+        variant that fails is reported by the diagnostics as in the background case.
         """
         started = time.perf_counter()
         total = self._factory.pending()
         self.get_logger().info(
             f'building {total} control variants before subscribing to road_height '
             f'(variants_before_subscribing; store {store.root})')
-        self._factory.set_build_slots(os.cpu_count() or 1)
         try:
             last = started
             while not self._factory.wait_ready(0.2):
