@@ -28,6 +28,11 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_HOME', os.path.join(REPO, '.ros'))
 os.makedirs(os.environ['ROS_HOME'], exist_ok=True)
 
+#: History depth of a :class:`PacedClient`'s KEEP_LAST answer reader [messages]: deeper
+#: than any stream a test sends, so the client's reader never overwrites an answer it has
+#: not taken yet and what goes missing is lost before the client.
+ANSWER_DEPTH = 100_000
+
 #: Longest wait for a node process to come up: it builds its model first (seconds on a
 #: quiet machine, much longer on a loaded one) [s].
 STARTUP_TIMEOUT_S = 180.0
@@ -422,8 +427,9 @@ class PacedClient:
     It publishes ``road_height`` on the monotonic clock from the moment it is told to
     (after the match), never waiting for an answer, and records the stamp of every
     ``spindle_wrench`` it receives (a raw subscription: the client's own cost per message
-    stays small, so what goes missing is the node's). Pacing sleeps to the next sample
-    and publishes what is due, so the client does not take a core from the node.
+    stays small, and its history deeper than the stream, so what goes missing is the
+    node's). Pacing sleeps to the next sample and publishes what is due, so the client
+    does not take a core from the node.
 
     Parameters
     ----------
@@ -432,7 +438,8 @@ class PacedClient:
     namespace : str
         Namespace of the node under test.
     qos : QoSProfile, optional
-        Of the publisher and the subscription (default: the node's stream QoS).
+        Of the publisher and the subscription (default: the node's stream QoS); a
+        KEEP_LAST subscription gets :data:`ANSWER_DEPTH` at least.
     keep_data : bool
         Keep every wrench's serialized bytes in :attr:`data` too (for its values).
 
@@ -441,6 +448,7 @@ class PacedClient:
     def __init__(self, ros: 'Ros', namespace: str = '', qos=None,
                  keep_data: bool = False) -> None:
         from geometry_msgs.msg import PointStamped, WrenchStamped
+        from rclpy.qos import HistoryPolicy, QoSProfile
 
         from tirecav_ros.qos import stream_qos
         self.ros = ros
@@ -448,6 +456,16 @@ class PacedClient:
         self.road_topic = f'{ns}/road_height'
         self.wrench_topic = f'{ns}/spindle_wrench'
         qos = qos or stream_qos(1000)
+        if qos.history == HistoryPolicy.KEEP_LAST:
+            # the test process takes the answers in Python, beside its feeders: a reader
+            # of depth 1000 overwrote answers the node had sent (about 180 of 60000 per
+            # wheel, every wheel's count of its own published 60000) when the process
+            # stalled for a second; a history deeper than any stream keeps them
+            answer_qos = QoSProfile(reliability=qos.reliability, history=qos.history,
+                                    depth=max(qos.depth, ANSWER_DEPTH),
+                                    durability=qos.durability)
+        else:
+            answer_qos = qos
         self.received: List[int] = []
         #: Serialized wrenches, in the order received (``keep_data``).
         self.data: List[bytes] = []
@@ -460,7 +478,7 @@ class PacedClient:
             if keep_data:
                 self.data.append(data)
         self.sub = ros.probe.create_subscription(WrenchStamped, self.wrench_topic,
-                                                 on_wrench, qos, raw=True)
+                                                 on_wrench, answer_qos, raw=True)
 
     def wait_matched(self, timeout: float = STARTUP_TIMEOUT_S) -> float:
         """Wait until the node's road subscription and wrench publisher are matched."""

@@ -294,6 +294,10 @@ def test_four_wheels_lose_nothing_for_a_minute_with_every_variant_ready(ros, sta
         client.wait_answers(n)
     lost = {w: n - len(c.received) for w, c in clients.items() if c.received != stamps}
     if lost:
+        # where the answers went missing: the node's own counts of what it took and sent
+        keys = ('inputs_received', 'missing_samples', 'outputs_published')
+        counts = {w: {k: v for k, v in (statuses(ros, f'/{w}/spindle_loads') or [{}])[-1].items()
+                      if k in keys} for w in WHEELS}
         for client in clients.values():
             client.close()          # the baseline below must not share their executor
         for p in nodes:
@@ -301,10 +305,10 @@ def test_four_wheels_lose_nothing_for_a_minute_with_every_variant_ready(ros, sta
         relay_lost = _relay_losses(ros, start_process, rate_hz, 10.0, 'after')
         if relay_lost:
             pytest.skip(f'this machine cannot carry four bare rclpy relays at 1 kHz (they '
-                        f'lost {relay_lost}); the nodes lost {lost} of {n}: not judged here '
-                        '(bench/bench_wheels.py measures both)')
-    for wheel, client in clients.items():
-        assert client.received == stamps, f'/{wheel}: {len(client.received)} of {n}'
+                        f'lost {relay_lost}); the nodes lost {lost} of {n} (their counts: '
+                        f'{counts}): not judged here (bench/bench_wheels.py measures both)')
+    # not the stamp lists themselves: 60000 of them would be the whole failure report
+    assert not lost, f'answers lost of {n}: {lost}; the nodes counted {counts}'
     for wheel in WHEELS:
         values = final_status(ros, f'/{wheel}/spindle_loads', n)
         assert values['missing_samples'] == '0', (wheel, values['last_missing'])
