@@ -1056,7 +1056,7 @@ class _BuilderProcess:
             [sys.executable, '-m', 'tirecav_core.variant_builder'],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, env=env,
             text=True, bufsize=1, close_fds=True)
-        self._write({'config': _jsonable(factory.config.values), 'case': factory.case,
+        self._write({'config': jsonable_values(factory.config.values), 'case': factory.case,
                      'store': factory.store.root, 'slots': factory.store.slots,
                      'basis_min_states': factory.basis_min_states,
                      'scope': factory.scope, 'now': [k.to_json() for k in now]})
@@ -1121,7 +1121,8 @@ class _BuilderProcess:
             self._proc.wait(timeout=5.0)
 
 
-def _jsonable(values: Mapping) -> dict:
+def jsonable_values(values: Mapping) -> dict:
+    """Return parameter ``values`` as a plain dict (JSON, pickle), sequences as lists."""
     return {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in values.items()}
 
 

@@ -84,6 +84,8 @@ def test_variants_fills_the_store_a_node_reads(tmp_path):
     bad = run_tirecav('variants', '--config', SEED_FILE, '--store', store,
                       '--up-to-kmh', 'nan')
     assert bad.returncode == 2 and '--up-to-kmh' in bad.stderr
+    bad = run_tirecav('variants', '--config', SEED_FILE, '--store', store, '--jobs', '0')
+    assert bad.returncode == 2 and '--jobs' in bad.stderr
 
 
 def test_variants_all_fills_the_tube_grids_a_node_builds_in_the_background(tmp_path):
@@ -115,3 +117,31 @@ def test_variants_all_fills_the_tube_grids_a_node_builds_in_the_background(tmp_p
         assert all(factory.store.contains(factory.scope, key) for key in keys), damping
     again = run_tirecav(*args)
     assert again.returncode == 0 and '0 built, 14 stored already' in again.stdout
+
+
+def test_variants_on_several_processes_store_what_one_process_stores(tmp_path):
+    """
+    ``--jobs 3`` (more processes than this machine's cores) against ``--jobs 1``.
+
+    The seed tire, small, every control on a 90 deg grid (its reflected wheel angles
+    wait for their sources, built by another process): the same 14 variants, each built
+    once (none reported stored already on an empty store), and every stored array
+    equal to the one a single process stores, to 1e-12 of its largest entry (the same
+    code and inputs, one BLAS thread each; only the memory layout of a process differs).
+    """
+    stores = {jobs: str(tmp_path / f'store-{jobs}') for jobs in (1, 3)}
+    for jobs, store in stores.items():
+        proc = run_tirecav('variants', '--config', SEED_FILE, '--store', store,
+                           '--up-to-kmh', '0', '--controls', 'all', '--jobs', str(jobs),
+                           *_params(['reduction.angle_step_deg:=90.0']))
+        assert proc.returncode == 0, proc.stderr
+        assert '14 built, 0 stored already' in proc.stdout, (jobs, proc.stdout)
+    names = {jobs: sorted(os.path.relpath(os.path.join(folder, f), store)
+                          for folder, _, files in os.walk(store) for f in files
+                          if f.endswith('.npy'))
+             for jobs, store in stores.items()}
+    assert names[1] == names[3] and len(names[1]) >= 14
+    for name in names[1]:
+        one, three = (np.load(os.path.join(stores[j], name)) for j in (1, 3))
+        scale = max(float(np.max(np.abs(one))), 1e-300)
+        assert one.shape == three.shape and np.max(np.abs(one - three)) <= 1e-12 * scale, name

@@ -9,14 +9,20 @@ the nodes read (``variant_cache_dir``, else ``$TIRECAV_VARIANT_CACHE``, else
 ``$ROS_HOME/tirecav/variants``), so that a later node finds them built. Variants already
 stored are left alone. ``--controls all`` also builds the rotating-tube grids a node's
 background builder would make, so that nodes started on a filled store have every
-control variant from their first sample.
+control variant from their first sample. ``--jobs N`` builds on N processes at once (by
+default one per core), each variant once: they share the store's lock per variant, as
+the builders of a car's four nodes do.
 """
 
 import math
 import os
 import time
+from typing import Optional
 
 from tirecav_ros.cli.common import add_config_args, load_config
+
+#: This process's factory in a ``--jobs`` worker (:func:`_worker_start`).
+_WORKER_FACTORY = None
 
 
 def register(subparsers) -> None:
@@ -34,6 +40,9 @@ def register(subparsers) -> None:
                         "a node's background builder makes after its start")
     p.add_argument('--store', metavar='DIR',
                    help="store folder (default: the node's, see the description)")
+    p.add_argument('--jobs', type=int, default=None, metavar='N',
+                   help='build processes at once (default: one per core; 1: in this '
+                        'process)')
     p.set_defaults(func=run)
 
 
@@ -56,6 +65,9 @@ def run(args) -> int:
     if not math.isfinite(args.up_to_kmh) or abs(args.up_to_kmh) > 360.0:
         raise ParameterError('--up-to-kmh', f'expected a finite speed within +-360 km/h, '
                              f'got {args.up_to_kmh!r}')
+    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
+    if jobs < 1:
+        raise ParameterError('--jobs', f'expected at least 1 process, got {jobs}')
     root = args.store or config.values['variant_cache_dir'] or default_store_root()
     factory = VariantFactory(config, 'deformed', store=VariantStore(root))
     current = combo_of({
@@ -82,14 +94,11 @@ def run(args) -> int:
     keys = [key for combo in combos for mm in speeds for key in factory.grid_keys(combo, mm)]
     keys += [key for combo in grids for key in factory.grid_keys(combo)]
     built = total = 0
-    for key in keys:
-        stored = factory.store.contains(factory.scope, key)
-        started = time.perf_counter()
-        factory.get(key)
-        took = time.perf_counter() - started
-        built += not stored
+    missing = sum(not factory.store.contains(factory.scope, key) for key in keys)
+    for key, took in _build(factory, keys, min(jobs, missing), root):
+        built += took is not None
         total += 1
-        what = 'stored already' if stored else f'built in {took:.2f} s'
+        what = 'stored already' if took is None else f'built in {took:.2f} s'
         print(f'{_describe(key)}: {what}', flush=True)
     factory.close()
     size = _folder_bytes(os.path.join(root, factory.scope))
@@ -97,6 +106,60 @@ def run(args) -> int:
           f'{size / 1e6:.0f} MB (a speed variant of the default tire about 34 MB: a '
           'coarser reduction.speed_step_kmh or a lower --up-to-kmh makes it smaller)')
     return 0
+
+
+def _build(factory, keys, jobs: int, root: str):
+    """
+    Yield ``(key, seconds)`` for each of ``keys`` in order once it is in the store.
+
+    ``seconds`` is the time its build took, None if it was stored already. With
+    ``jobs`` > 1 the keys are built by that many new processes (each its own factory
+    on the same store; a key locked by one is loaded by another once built; a wheel
+    angle that is a reflection of another waits for that one's build).
+    """
+    if jobs <= 1:
+        for key in keys:
+            yield key, _get(factory, key)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tirecav_core.variants import jsonable_values
+    # one BLAS thread per process: the processes take the cores (read at their start)
+    for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+        os.environ.setdefault(name, '1')
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
+                             initializer=_worker_start,
+                             initargs=(jsonable_values(factory.config.values), factory.case, root,
+                                       factory.basis_min_states)) as pool:
+        futures = [pool.submit(_worker_get, key) for key in keys]
+        for key, future in zip(keys, futures):
+            yield key, future.result()
+
+
+def _get(factory, key) -> Optional[float]:
+    """Have ``key`` in the store; return its build time [s], None if it was there."""
+    if factory.store.contains(factory.scope, key):
+        factory.get(key)
+        return None
+    started = time.perf_counter()
+    factory.get(key)
+    return time.perf_counter() - started
+
+
+def _worker_start(values: dict, case: str, root: str, basis_min_states: int) -> None:
+    """Make this worker process's factory (the ``--jobs`` pool's initializer)."""
+    global _WORKER_FACTORY
+    from tirecav_core.parameters import ModelConfig
+    from tirecav_core.variants import VariantFactory, VariantStore
+    _WORKER_FACTORY = VariantFactory(ModelConfig.from_params(values), case,
+                                     store=VariantStore(root),
+                                     basis_min_states=basis_min_states)
+
+
+def _worker_get(key) -> Optional[float]:
+    """Have ``key`` in the store in a worker process (:func:`_get`)."""
+    return _get(_WORKER_FACTORY, key)
 
 
 def _folder_bytes(path: str) -> int:
