@@ -17,7 +17,7 @@ the builders of a car's four nodes do.
 import math
 import os
 import time
-from typing import Optional
+from typing import List, Optional
 
 from tirecav_ros.cli.common import add_config_args, load_config
 
@@ -91,11 +91,16 @@ def run(args) -> int:
           f'({factory.speed_step * 3.6:g} km/h apart)'
           + (f'; {len(grids)} rotating-tube grids of {factory.n_angles} wheel angles at '
              f'{factory.configured_speed * 3.6:g} km/h' if grids else ''))
-    keys = [key for combo in combos for mm in speeds for key in factory.grid_keys(combo, mm)]
-    keys += [key for combo in grids for key in factory.grid_keys(combo)]
+    groups = [[key] for combo in combos for mm in speeds
+              for key in factory.grid_keys(combo, mm)]
+    # the combinations of one wheel angle together: they differ in their loss factors
+    # only and share one undamped decomposition when built one after the other
+    by_angle = list(zip(*(factory.grid_keys(combo) for combo in grids)))
+    groups += [list(group) for group in by_angle]
     built = total = 0
-    missing = sum(not factory.store.contains(factory.scope, key) for key in keys)
-    for key, took in _build(factory, keys, min(jobs, missing), root):
+    missing = sum(not factory.store.contains(factory.scope, key)
+                  for group in groups for key in group)
+    for key, took in _build(factory, groups, min(jobs, missing), root):
         built += took is not None
         total += 1
         what = 'stored already' if took is None else f'built in {took:.2f} s'
@@ -108,18 +113,20 @@ def run(args) -> int:
     return 0
 
 
-def _build(factory, keys, jobs: int, root: str):
+def _build(factory, groups, jobs: int, root: str):
     """
-    Yield ``(key, seconds)`` for each of ``keys`` in order once it is in the store.
+    Yield ``(key, seconds)`` for each key of ``groups`` in order once it is in the store.
 
     ``seconds`` is the time its build took, None if it was stored already. With
-    ``jobs`` > 1 the keys are built by that many new processes (each its own factory
-    on the same store; a key locked by one is loaded by another once built; a wheel
-    angle that is a reflection of another waits for that one's build).
+    ``jobs`` > 1 the groups are built by that many new processes, a group by one of
+    them (each process its own factory on the same store; a key locked by one is loaded
+    by another once built; a wheel angle that is a reflection of another waits for that
+    one's build).
     """
     if jobs <= 1:
-        for key in keys:
-            yield key, _get(factory, key)
+        for group in groups:
+            for key in group:
+                yield key, _get(factory, key)
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
@@ -132,9 +139,9 @@ def _build(factory, keys, jobs: int, root: str):
                              initializer=_worker_start,
                              initargs=(jsonable_values(factory.config.values), factory.case, root,
                                        factory.basis_min_states)) as pool:
-        futures = [pool.submit(_worker_get, key) for key in keys]
-        for key, future in zip(keys, futures):
-            yield key, future.result()
+        futures = [pool.submit(_worker_get, group) for group in groups]
+        for group, future in zip(groups, futures):
+            yield from zip(group, future.result())
 
 
 def _get(factory, key) -> Optional[float]:
@@ -157,9 +164,9 @@ def _worker_start(values: dict, case: str, root: str, basis_min_states: int) -> 
                                      basis_min_states=basis_min_states)
 
 
-def _worker_get(key) -> Optional[float]:
-    """Have ``key`` in the store in a worker process (:func:`_get`)."""
-    return _get(_WORKER_FACTORY, key)
+def _worker_get(group) -> List[Optional[float]]:
+    """Have the keys of ``group`` in the store in a worker process (:func:`_get`)."""
+    return [_get(_WORKER_FACTORY, key) for key in group]
 
 
 def _folder_bytes(path: str) -> int:
