@@ -84,6 +84,36 @@ def local_maxima(freq_hz: NDArray, magnitude: NDArray):
     return freq_hz[i], magnitude[i]
 
 
+def pair_separation(freq_hz: NDArray, power: NDArray, apart_hz: float = 8.0) -> float:
+    """
+    Return the distance [Hz] of the two highest local maxima at least ``apart_hz`` apart.
+
+    The rolling tire's cavity pair in a spectrum or a frequency response: the highest
+    maximum, and the highest of the others that is not a neighbour of it.
+    """
+    f, m = local_maxima(np.asarray(freq_hz), np.asarray(power))
+    order = np.argsort(m)[::-1]
+    first = f[order[0]]
+    return float(abs(first - next(f[k] for k in order[1:] if abs(f[k] - first) > apart_hz)))
+
+
+def model_pair_separation(family, speed: float, freq_hz: NDArray, output: str = 'fz',
+                          inp: str = 'road') -> float:
+    """
+    Return the model's own cavity-pair separation [Hz] at ``speed`` [m/s].
+
+    :func:`pair_separation` of ``|H|`` of ``output`` per ``inp`` of ``family``
+    (``rolling.SpeedFamily``, the speed variants' algebra) at that speed, over
+    ``freq_hz`` (which must hold the pair). It is 2 f_rot to first order only: the
+    static split and the band's pull widen it by 2-4 Hz over 50-100 km/h on the default
+    tire.
+    """
+    modal = family.at_speed(speed)
+    H = modal.frf(np.asarray(freq_hz, dtype=float))
+    return pair_separation(freq_hz, np.abs(H[:, modal.output_names.index(output),
+                                             modal.input_names.index(inp)]))
+
+
 def spindle_curves(config: ModelConfig, freq_hz: NDArray) -> Dict[str, NDArray]:
     """
     Return |F_z| and |M_x| of the free (per N) and deformed (per m of road) tire.

@@ -455,31 +455,36 @@ def ramp():
     return sim, t, road, speed, sim.run(t, road, speed=speed)
 
 
-def test_a_speed_ramp_moves_the_cavity_peaks_apart_by_twice_the_rotation(ramp):
+def test_a_speed_ramp_moves_the_cavity_peaks_apart_by_twice_the_rotation(ramp, real_family):
     """
-    0 to 130 km/h: F_z's cavity peaks are 2 f_rot apart as the speed grid switches.
+    0 to 130 km/h: F_z's cavity pair opens with the speed as the speed grid switches.
 
-    Over a window the speed sweeps, so the pair's separation lies between 2 f_rot at the
-    window's ends, widened by the grid (half a step each way) and the spectral
-    resolution (2 bins of 0.98 Hz).
+    Over a window the speed sweeps, so the pair's separation lies between the model's
+    own separations (its frequency response at a speed, ``rolling.SpeedFamily``: 2 f_rot
+    to first order, wider by the static split and the band's pull) at the window's ends,
+    widened by the grid (half a step each way) and the spectral resolution (2 bins of
+    0.98 Hz). 2 f_rot itself bounds it from below.
     """
     from scipy import signal
+
+    from tirecav_core.validation import model_pair_separation, pair_separation
     sim, t, road, speed, res = ramp
+    _, family = real_family
     fs = 1.0 / (t[1] - t[0])
     assert np.all(np.isfinite(res.wrench)) and not np.any(res.status)
+    ff = np.arange(190.0, 290.0, 0.05)
+    half = 10.0 * KMH / 2.0
     seps = []
     for a, b in ((4.0, 8.0), (8.0, 12.0)):
         sl = slice(int(a * fs), int(b * fs))
         f, p = signal.welch(res.wrench[sl, 2], fs=fs, nperseg=2048)
         band = (f > 190.0) & (f < 290.0)
-        idx = signal.find_peaks(p[band])[0]
-        top = idx[np.argsort(p[band][idx])[::-1]]
-        first = f[band][top[0]]
-        second = next(f[band][k] for k in top[1:] if abs(f[band][k] - first) > 8.0)
-        sep = abs(first - second)
-        rot = speed[sl][[0, -1]] / (2.0 * np.pi * sim.rolling_radius)
-        grid = 10.0 * KMH / 2.0 / (2.0 * np.pi * sim.rolling_radius)
-        assert 2.0 * (rot[0] - grid) - 2.0 < sep < 2.0 * (rot[1] + grid) + 2.0, (sep, rot)
+        sep = pair_separation(f[band], p[band])
+        low = model_pair_separation(family, speed[sl][0] - half, ff)
+        high = model_pair_separation(family, speed[sl][-1] + half, ff)
+        assert low - 2.0 < sep < high + 2.0, (a, sep, low, high)
+        rot = (speed[sl][0] - half) / (2.0 * np.pi * sim.rolling_radius)
+        assert sep > 2.0 * rot - 2.0, (a, sep, rot)
         seps.append(sep)
     assert seps[0] < seps[1]
     assert sim.speed == pytest.approx(130.0 * KMH, abs=5.0 * KMH)

@@ -429,18 +429,9 @@ def test_a_speed_ramp_from_joint_states_loses_nothing_and_splits_the_cavity(ros,
     # rolling.SpeedFamily): 2 f_rot plus the static split and the band's pull, which
     # widen it by 2-4 Hz over 50-100 km/h; 2 f_rot alone is a first-order bound only.
     from tirecav_core.rolling import SpeedFamily, SpeedForm
+    from tirecav_core.validation import model_pair_separation, pair_separation
     family = SpeedFamily(SpeedForm.build(ModelConfig.from_yaml(CONFIG), 'deformed'), 1000.0)
     ff = np.arange(190.0, 290.0, 0.05)
-
-    def pair_separation(freq, power):
-        idx = signal.find_peaks(power)[0]
-        top = [freq[k] for k in idx[np.argsort(power[idx])[::-1]]]
-        return abs(top[0] - next(x for x in top[1:] if abs(x - top[0]) > 8.0))
-
-    def model_separation(v):
-        modal = family.at_speed(v)
-        H = modal.frf(ff)[:, modal.output_names.index('fz'), modal.input_names.index('road')]
-        return pair_separation(ff, np.abs(H))
     half = 10.0 / 3.6 / 2.0                            # half a grid step [m/s]
     seps = []
     for a, b in ((8.0, 12.0), (16.0, 20.0)):
@@ -448,7 +439,8 @@ def test_a_speed_ramp_from_joint_states_loses_nothing_and_splits_the_cavity(ros,
         f, p = signal.welch(fz[sl], fs=rate_hz, nperseg=2048)
         band = (f > 190.0) & (f < 290.0)
         sep = pair_separation(f[band], p[band])
-        low, high = model_separation(speed[sl][0] - half), model_separation(speed[sl][-1] + half)
+        low = model_pair_separation(family, speed[sl][0] - half, ff)
+        high = model_pair_separation(family, speed[sl][-1] + half, ff)
         assert low - 2.0 < sep < high + 2.0, (a, sep, low, high)
         seps.append(sep)
     print(f'cavity pair {seps[0]:.1f} Hz apart at 8-12 s, {seps[1]:.1f} Hz at 16-20 s; '
