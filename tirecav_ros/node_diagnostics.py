@@ -46,6 +46,9 @@ class Snapshot:
     preload: Sequence[float]
     build_time_s: float
     qos: Dict[str, str] = field(default_factory=dict)
+    #: Seconds the node waited for every variant before subscribing
+    #: (``variants_before_subscribing``; 0 when they are left to the background).
+    variants_wait_s: float = 0.0
     #: Speed of the variant in use and of the last step [m/s], where it came from, and
     #: the steps at another grid speed than asked (while that one was built).
     speed: float = 0.0
@@ -171,5 +174,6 @@ class DiagnosticsWindow:
         items += [(f'preload.{k}', float(v))
                   for k, v in zip(('fx', 'fy', 'fz', 'mx', 'my', 'mz'), snap.preload)]
         items.append(('model_build_s', snap.build_time_s))
+        items.append(('variants_wait_s', snap.variants_wait_s))
         return DiagnosticStatus(level=level, name=name, message=message,
                                 hardware_id=hardware_id, values=conversions.key_values(items))

@@ -627,7 +627,7 @@ class SpindleLoadsNode(Node):
                 speed_substitutions=sim.speed_substitutions,
                 speed_substitution_max=sim.speed_substitution_max,
                 preload=self._preload.tolist(), build_time_s=self.build_time_s,
-                qos=dict(self._qos_text),
+                variants_wait_s=self.variants_wait_s, qos=dict(self._qos_text),
                 slope=self._pairing.counts() if self._pairing is not None else {})
         return snap
 

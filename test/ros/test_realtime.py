@@ -109,13 +109,16 @@ def test_variants_before_subscribing_are_ready_at_the_match(ros, start_process):
     The coarse mode set with the tubes on, a 90 degree grid, an empty store: the client
     waits for the match only, as always; by then nothing is building (every status of
     the stream says ``variants_building`` false, with nothing missing), the log says how
-    many were built before the subscription, and the stream is answered whole.
+    many were built before the subscription, and the stream is answered whole. The
+    diagnostics give the wait (``variants_wait_s``): more than nothing, and less than the
+    client's own wait for the match, which began as the node's process started and also
+    holds its imports and its model's build.
     """
     proc = start_process(node_argv(*small_overrides(), '-p', 'diagnostics_period_s:=0.25',
                                    '-p', 'controls.secondary_cavities.enabled:=true',
                                    '-p', 'variants_before_subscribing:=true'))
     client = PacedClient(ros)
-    client.wait_matched()
+    matched_s = client.wait_matched()
     rate_hz, n = 1000.0, 2000
     stamps, heights = road(n, rate_hz)
     client.stream(rate_hz, stamps, heights)
@@ -123,6 +126,7 @@ def test_variants_before_subscribing_are_ready_at_the_match(ros, start_process):
     assert client.received == stamps
     values = final_status(ros, '/spindle_loads', n)
     assert values['missing_samples'] == '0' and values['variants_failed'] == '0'
+    assert 0.0 < float(values['variants_wait_s']) < matched_s
     during = statuses(ros, '/spindle_loads')
     assert during and all(v['variants_building'] == 'false' for v in during), during
     log = proc.log()
