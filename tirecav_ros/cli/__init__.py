@@ -67,6 +67,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return EXIT_USAGE
     except BrokenPipeError:
         return 0
+    except KeyboardInterrupt:
+        print(f'tirecav {args.command}: interrupted', file=sys.stderr)
+        return 130
     return int(status or 0)
 
 

@@ -135,13 +135,18 @@ def _build(factory, groups, jobs: int, root: str):
     # one BLAS thread per process: the processes take the cores (read at their start)
     for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
         os.environ.setdefault(name, '1')
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
-                             initializer=_worker_start,
-                             initargs=(jsonable_values(factory.config.values), factory.case, root,
-                                       factory.basis_min_states)) as pool:
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context('spawn'),
+                               initializer=_worker_start,
+                               initargs=(jsonable_values(factory.config.values), factory.case,
+                                         root, factory.basis_min_states))
+    try:
         futures = [pool.submit(_worker_get, group) for group in groups]
         for group, future in zip(groups, futures):
             yield from zip(group, future.result())
+    finally:
+        # Ctrl-C or a failed build: nothing queued starts; the builds under way end and
+        # are stored whole (each is renamed into place), then the workers go
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _get(factory, key) -> Optional[float]:
@@ -157,6 +162,10 @@ def _get(factory, key) -> Optional[float]:
 def _worker_start(values: dict, case: str, root: str, basis_min_states: int) -> None:
     """Make this worker process's factory (the ``--jobs`` pool's initializer)."""
     global _WORKER_FACTORY
+    import signal
+    # Ctrl-C reaches the whole process group: the command stops the pool, the worker
+    # finishes the build it is in
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from tirecav_core.parameters import ModelConfig
     from tirecav_core.variants import VariantFactory, VariantStore
     _WORKER_FACTORY = VariantFactory(ModelConfig.from_params(values), case,
