@@ -130,6 +130,9 @@ def _build(factory, groups, jobs: int, root: str):
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from tirecav_core.errors import TirecavError
 
     from tirecav_core.variants import jsonable_values
     # one BLAS thread per process: the processes take the cores (read at their start)
@@ -142,7 +145,13 @@ def _build(factory, groups, jobs: int, root: str):
     try:
         futures = [pool.submit(_worker_get, group) for group in groups]
         for group, future in zip(groups, futures):
-            yield from zip(group, future.result())
+            try:
+                done = future.result()
+            except BrokenProcessPool:
+                raise TirecavError('a build process ended before its variants were stored '
+                                   '(killed, or out of memory?); what is stored stays: run '
+                                   'the command again for the rest') from None
+            yield from zip(group, done)
     finally:
         # Ctrl-C or a failed build: nothing queued starts; the builds under way end and
         # are stored whole (each is renamed into place), then the workers go
