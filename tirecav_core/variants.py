@@ -62,6 +62,10 @@ STORE_FORMAT = 1
 #: run SCHED_IDLE; with one, both passed.
 BUILD_SLOTS = 1
 
+#: Age [s] past which a temporary folder of the store is a killed builder's leftover: a
+#: variant is written in well under a second (every file of it renews the folder's time).
+STALE_TMP_S = 600.0
+
 #: How often a builder waiting for a build slot tries every slot again [s].
 SLOT_POLL_S = 0.02
 
@@ -312,11 +316,18 @@ class VariantStore:
                        preload=preload)
 
     def save(self, scope: str, variant: Variant) -> None:
-        """Store ``variant`` (a no-op when another process stored it first)."""
+        """
+        Store ``variant`` (a no-op when another process stored it first).
+
+        It is written into a temporary folder and renamed into place, so a reader sees
+        all of it or nothing. Temporary folders that a killed builder left behind (none
+        changed for :data:`STALE_TMP_S`) go first.
+        """
         final = self.path(scope, variant.key)
         if self.contains(scope, variant.key):
             return
         os.makedirs(os.path.dirname(final), exist_ok=True)
+        self._remove_stale(os.path.dirname(final))
         tmp = tempfile.mkdtemp(prefix='.tmp-', dir=os.path.dirname(final))
         try:
             modal = variant.modal
@@ -338,6 +349,23 @@ class VariantStore:
         finally:
             if os.path.isdir(tmp):
                 shutil.rmtree(tmp, ignore_errors=True)
+
+    @staticmethod
+    def _remove_stale(folder: str) -> None:
+        """Remove the temporary folders in ``folder`` unchanged for :data:`STALE_TMP_S`."""
+        now = time.time()
+        try:
+            names = [n for n in os.listdir(folder) if n.startswith('.tmp-')]
+        except OSError:
+            return
+        for name in names:
+            path = os.path.join(folder, name)
+            try:
+                stale = now - os.path.getmtime(path) > STALE_TMP_S
+            except OSError:         # renamed into place or removed meanwhile
+                continue
+            if stale:
+                shutil.rmtree(path, ignore_errors=True)
 
     def build_turn(self) -> '_FileLock':
         """

@@ -80,6 +80,34 @@ def test_store_round_trip_maps_the_eigenvectors(config, reference, tmp_path):
     assert_same_variant(again, reference[key])
 
 
+def test_a_save_removes_what_a_killed_builder_left_and_nothing_else(
+        config, reference, tmp_path):
+    """
+    A temporary folder unchanged for STALE_TMP_S goes with the next save.
+
+    A recent one (a build being written now) and the stored variants stay.
+    """
+    import time
+
+    from tirecav_core.variants import STALE_TMP_S
+    store = VariantStore(str(tmp_path))
+    factory = VariantFactory(config, store=store)
+    first, second = factory.grid_keys(TUBES)[:2]
+    store.save(factory.scope, reference[first])
+    folder = os.path.dirname(store.path(factory.scope, first))
+    old, recent = (os.path.join(folder, name) for name in ('.tmp-old', '.tmp-recent'))
+    for path in (old, recent):
+        os.makedirs(path)
+        with open(os.path.join(path, 'V.npy'), 'wb') as f:
+            f.write(b'partial')
+    then = time.time() - STALE_TMP_S - 60.0
+    os.utime(old, (then, then))
+    store.save(factory.scope, reference[second])
+    assert not os.path.exists(old) and os.path.isdir(recent)
+    for key in (first, second):
+        assert_same_variant(store.load(factory.scope, key), reference[key])
+
+
 def test_a_second_factory_loads_instead_of_building(config, tmp_path):
     """Everything the first factory built, a second one on the same store only loads."""
     store = VariantStore(str(tmp_path))
