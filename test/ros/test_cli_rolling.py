@@ -145,3 +145,14 @@ def test_variants_on_several_processes_store_what_one_process_stores(tmp_path):
         one, three = (np.load(os.path.join(stores[j], name)) for j in (1, 3))
         scale = max(float(np.max(np.abs(one))), 1e-300)
         assert one.shape == three.shape and np.max(np.abs(one - three)) <= 1e-12 * scale, name
+
+
+def test_the_default_number_of_build_processes_fits_cores_and_memory():
+    """At least one; no more than the cores, nor than WORKER_BYTES each of the free memory."""
+    from tirecav_ros.cli.cmd_variants import default_jobs, WORKER_BYTES
+    jobs = default_jobs()
+    assert 1 <= jobs <= (os.cpu_count() or 1)
+    with open('/proc/meminfo', encoding='ascii') as f:
+        free = next(int(line.split()[1]) * 1024 for line in f
+                    if line.startswith('MemAvailable:'))
+    assert jobs == 1 or jobs * WORKER_BYTES <= free * 1.1      # memory moves meanwhile

@@ -10,8 +10,9 @@ the nodes read (``variant_cache_dir``, else ``$TIRECAV_VARIANT_CACHE``, else
 stored are left alone. ``--controls all`` also builds the rotating-tube grids a node's
 background builder would make, so that nodes started on a filled store have every
 control variant from their first sample. ``--jobs N`` builds on N processes at once (by
-default one per core), each variant once: they share the store's lock per variant, as
-the builders of a car's four nodes do.
+default one per core, at most one per GB of available memory: :func:`default_jobs`),
+each variant once: they share the store's lock per variant, as the builders of a car's
+four nodes do.
 """
 
 import math
@@ -23,6 +24,22 @@ from tirecav_ros.cli.common import add_config_args, load_config
 
 #: This process's factory in a ``--jobs`` worker (:func:`_worker_start`).
 _WORKER_FACTORY = None
+
+#: Memory a build process may take [bytes]: the default tire's grid peaked at 0.7 GB
+#: anonymous, 1.0 GB resident, in a worker (2026-12-18).
+WORKER_BYTES = 1 << 30
+
+
+def default_jobs() -> int:
+    """Return one build process per core, at most one per :data:`WORKER_BYTES` free."""
+    jobs = os.cpu_count() or 1
+    try:
+        with open('/proc/meminfo', encoding='ascii') as f:
+            free = next(int(line.split()[1]) * 1024 for line in f
+                        if line.startswith('MemAvailable:'))
+    except (OSError, StopIteration, ValueError, IndexError):
+        return jobs
+    return max(1, min(jobs, free // WORKER_BYTES))
 
 
 def register(subparsers) -> None:
@@ -41,8 +58,8 @@ def register(subparsers) -> None:
     p.add_argument('--store', metavar='DIR',
                    help="store folder (default: the node's, see the description)")
     p.add_argument('--jobs', type=int, default=None, metavar='N',
-                   help='build processes at once (default: one per core; 1: in this '
-                        'process)')
+                   help='build processes at once (default: one per core, at most one per '
+                        'GB of available memory; 1: in this process)')
     p.set_defaults(func=run)
 
 
@@ -65,7 +82,7 @@ def run(args) -> int:
     if not math.isfinite(args.up_to_kmh) or abs(args.up_to_kmh) > 360.0:
         raise ParameterError('--up-to-kmh', f'expected a finite speed within +-360 km/h, '
                              f'got {args.up_to_kmh!r}')
-    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
+    jobs = default_jobs() if args.jobs is None else args.jobs
     if jobs < 1:
         raise ParameterError('--jobs', f'expected at least 1 process, got {jobs}')
     root = args.store or config.values['variant_cache_dir'] or default_store_root()
@@ -133,7 +150,6 @@ def _build(factory, groups, jobs: int, root: str):
     from concurrent.futures.process import BrokenProcessPool
 
     from tirecav_core.errors import TirecavError
-
     from tirecav_core.variants import jsonable_values
     # one BLAS thread per process: the processes take the cores (read at their start)
     for name in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
