@@ -148,11 +148,9 @@ def test_variants_on_several_processes_store_what_one_process_stores(tmp_path):
 
 
 def test_the_default_number_of_build_processes_fits_cores_and_memory():
-    """At least one; no more than the cores, nor than WORKER_BYTES each of the free memory."""
+    """One per core, no more than one per WORKER_BYTES available, never none."""
     from tirecav_ros.cli.cmd_variants import default_jobs, WORKER_BYTES
-    jobs = default_jobs()
-    assert 1 <= jobs <= (os.cpu_count() or 1)
-    with open('/proc/meminfo', encoding='ascii') as f:
-        free = next(int(line.split()[1]) * 1024 for line in f
-                    if line.startswith('MemAvailable:'))
-    assert jobs == 1 or jobs * WORKER_BYTES <= free * 1.1      # memory moves meanwhile
+    assert default_jobs(32, 64 * WORKER_BYTES) == 32            # cores bound it
+    assert default_jobs(32, 3 * WORKER_BYTES + 1) == 3          # memory bounds it
+    assert default_jobs(4, WORKER_BYTES // 2) == 1              # at least one
+    assert 1 <= default_jobs() <= (os.cpu_count() or 1)         # this machine

@@ -30,16 +30,22 @@ _WORKER_FACTORY = None
 WORKER_BYTES = 1 << 30
 
 
-def default_jobs() -> int:
-    """Return one build process per core, at most one per :data:`WORKER_BYTES` free."""
-    jobs = os.cpu_count() or 1
-    try:
-        with open('/proc/meminfo', encoding='ascii') as f:
-            free = next(int(line.split()[1]) * 1024 for line in f
-                        if line.startswith('MemAvailable:'))
-    except (OSError, StopIteration, ValueError, IndexError):
-        return jobs
-    return max(1, min(jobs, free // WORKER_BYTES))
+def default_jobs(cpus: Optional[int] = None, available_bytes: Optional[int] = None) -> int:
+    """
+    Return one build process per core, at most one per :data:`WORKER_BYTES` available.
+
+    ``cpus`` and ``available_bytes`` default to this machine's (``os.cpu_count``, and
+    ``MemAvailable`` of ``/proc/meminfo``; no cap where that cannot be read).
+    """
+    jobs = (os.cpu_count() or 1) if cpus is None else cpus
+    if available_bytes is None:
+        try:
+            with open('/proc/meminfo', encoding='ascii') as f:
+                available_bytes = next(int(line.split()[1]) * 1024 for line in f
+                                       if line.startswith('MemAvailable:'))
+        except (OSError, StopIteration, ValueError, IndexError):
+            return max(1, jobs)
+    return max(1, min(jobs, available_bytes // WORKER_BYTES))
 
 
 def register(subparsers) -> None:
