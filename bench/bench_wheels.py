@@ -156,12 +156,18 @@ def memory_mb(pid: int) -> dict:
     return out
 
 
-def fill_store(store: str, tubes: bool, env: dict) -> dict:
-    """Fill ``store`` with ``tirecav variants --controls all`` as a user would; time it."""
+def fill_store(store: str, tubes: bool, env: dict, jobs=None, config: str = CONFIG) -> dict:
+    """
+    Fill ``store`` with ``tirecav variants --controls all`` as a user would; time it.
+
+    ``jobs``: its ``--jobs`` (default: the command's own).
+    """
     argv = [os.path.join(os.path.dirname(sys.executable), 'tirecav'), 'variants',
-            '--config', CONFIG, '--controls', 'all', '--up-to-kmh', '0', '--store', store]
+            '--config', config, '--controls', 'all', '--up-to-kmh', '0', '--store', store]
     if tubes:
         argv += ['-p', 'controls.secondary_cavities.enabled:=true']
+    if jobs is not None:
+        argv += ['--jobs', str(jobs)]
     started = time.monotonic()
     cpu0 = os.times()
     proc = subprocess.run(argv, env=env, cwd=REPO, capture_output=True, text=True)
