@@ -455,7 +455,7 @@ def ramp():
     return sim, t, road, speed, sim.run(t, road, speed=speed)
 
 
-def test_a_speed_ramp_moves_the_cavity_peaks_apart_by_twice_the_rotation(ramp, real_family):
+def test_a_speed_ramp_opens_the_cavity_pair_as_the_model_at_each_speed(ramp, real_family):
     """
     0 to 130 km/h: F_z's cavity pair opens with the speed as the speed grid switches.
 
